@@ -1,0 +1,317 @@
+"""Roadmaps: PRM samples about a guidance path, grown RRT-style until start and goal connect.
+
+States are Gaussian samples about the guidance path, some uniform samples, and samples dense about
+the walls; a fraction of the samples that fall inside a wall (boundary states) is kept, as in the
+paper (Fig. 2). Actions are the ``k`` nearest neighbours within ``d_max`` whose straight move does
+not cross a wall; short lists are padded with the state itself. The roadmap is grown with RRT steps
+(at most ``d_max`` from the nearest state of the start's component towards a sample) and connect
+steps (between the nearest states of two components) until the start's strongly connected
+component holds the goal and ``n_states`` states; states outside it are dropped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import NamedTuple
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+from tqdm.auto import tqdm
+
+from cbnirl.sim.demos import passage_reference
+from cbnirl.sim.errors import RoadmapError
+from cbnirl.sim.features import feature_names, features
+from cbnirl.sim.geometry import arc_length, nearest_on_segments
+from cbnirl.sim.worlds import World
+
+
+@dataclass(frozen=True)
+class RoadmapConfig:
+    """How a roadmap is sampled. ``None`` fields take per-world defaults (:func:`resolve_config`).
+
+    Attributes
+    ----------
+    n_states : target number of states (the result has at least this many).
+    k : actions per state (nearest neighbours).
+    d_max : longest edge.
+    sigma : std of the Gaussian samples about the guidance path.
+    uniform_fraction, boundary_fraction : shares of uniform and wall-boundary samples.
+    boundary_sigma : std of the boundary samples about the walls.
+    keep_collision : probability that a sample inside a wall is kept (a boundary state).
+    batch : RRT samples per growth round.
+    max_rounds : growth rounds before giving up.
+    seed : random seed; the same seed gives the same roadmap.
+    """
+
+    n_states: int = 5000
+    k: int = 12
+    d_max: float = 2.0
+    sigma: float | None = None
+    uniform_fraction: float | None = None
+    boundary_fraction: float = 0.15
+    boundary_sigma: float = 1.0
+    keep_collision: float = 0.3
+    batch: int = 256
+    max_rounds: int = 300
+    seed: int = 0
+
+    def to_dict(self) -> dict:
+        """Plain-dict form for result files."""
+        return asdict(self)
+
+
+class Roadmap(NamedTuple):
+    """A state-action graph over a world. Padded action slots point to the state itself."""
+
+    states: np.ndarray  # (S, 2)
+    neighbors: np.ndarray  # (S, A) int32
+    features: np.ndarray  # (S, K)
+    feature_names: tuple[str, ...]
+    start: int
+    goal: int
+    collision: np.ndarray  # (S,) bool: boundary states inside a wall
+
+
+def guidance_path(world: World) -> np.ndarray:
+    """Start, waypoints, goal; a passage without waypoints is guided along its reference path."""
+    if len(world.waypoints) == 0 and world.kind == "passage":
+        return passage_reference(world)
+    return world.guidance
+
+
+def resolve_config(world: World, config: RoadmapConfig) -> RoadmapConfig:
+    """Fill per-world defaults: walls worlds spread wide, passages stay near their corridor."""
+    extent = float(np.min(world.bounds[2:] - world.bounds[:2]))
+    sigma, uniform = config.sigma, config.uniform_fraction
+    if world.kind == "passage":
+        ref = guidance_path(world)
+        width = float(np.median(world.wall_distances(ref).sum(axis=1)))
+        sigma = 0.75 * width if sigma is None else sigma
+        uniform = 0.1 if uniform is None else uniform
+    else:
+        sigma = 0.25 * extent if sigma is None else sigma
+        uniform = 0.3 if uniform is None else uniform
+    cfg = RoadmapConfig(**{**asdict(config), "sigma": sigma, "uniform_fraction": uniform})
+    _validate(cfg)
+    return cfg
+
+
+def _validate(cfg: RoadmapConfig) -> None:
+    checks = {
+        "n_states": cfg.n_states >= 2,
+        "k": cfg.k >= 1,
+        "d_max": cfg.d_max > 0,
+        "sigma": cfg.sigma is not None and cfg.sigma > 0,
+        "uniform_fraction": 0 <= cfg.uniform_fraction <= 1,
+        "boundary_fraction": 0 <= cfg.boundary_fraction <= 1,
+        "boundary_sigma": cfg.boundary_sigma > 0,
+        "keep_collision": 0 <= cfg.keep_collision <= 1,
+        "batch": cfg.batch >= 1,
+        "max_rounds": cfg.max_rounds >= 1,
+    }
+    for name, ok in checks.items():
+        if not ok:
+            value = getattr(cfg, name)
+            raise RoadmapError("roadmap config", name, f"invalid value {value!r}")
+    if cfg.uniform_fraction + cfg.boundary_fraction > 1:
+        raise RoadmapError(
+            "roadmap config", "uniform_fraction", "uniform_fraction + boundary_fraction exceeds 1"
+        )
+
+
+def _along(path: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Points at arc-length fractions ``u`` along ``path``."""
+    s = arc_length(path)
+    t = u * s[-1]
+    return np.stack([np.interp(t, s, path[:, 0]), np.interp(t, s, path[:, 1])], axis=1)
+
+
+class _Sampler:
+    """Draws states from the roadmap's sampling mixture."""
+
+    def __init__(self, world: World, cfg: RoadmapConfig, rng: np.random.Generator) -> None:
+        self.world, self.cfg, self.rng = world, cfg, rng
+        self.guide = guidance_path(world)
+        seg = world.segments
+        self.wall_a = seg[:, 0]
+        self.wall_ab = seg[:, 1] - seg[:, 0]
+        length = np.linalg.norm(self.wall_ab, axis=1)
+        self.wall_p = length / length.sum()
+
+    def draw(self, n: int) -> np.ndarray:
+        """``n`` raw samples inside the bounds (collision states not yet filtered)."""
+        cfg, rng, lo, hi = self.cfg, self.rng, self.world.bounds[:2], self.world.bounds[2:]
+        out = np.empty((0, 2))
+        while len(out) < n:
+            m = 2 * (n - len(out)) + 16
+            kind = rng.choice(3, size=m, p=_mixture(cfg))
+            pts = _along(self.guide, rng.random(m)) + rng.normal(0.0, cfg.sigma, (m, 2))
+            uni = kind == 1
+            pts[uni] = rng.uniform(lo, hi, (int(uni.sum()), 2))
+            bnd = kind == 2
+            j = rng.choice(len(self.wall_p), size=int(bnd.sum()), p=self.wall_p)
+            on_wall = self.wall_a[j] + rng.random((len(j), 1)) * self.wall_ab[j]
+            pts[bnd] = on_wall + rng.normal(0.0, cfg.boundary_sigma, (len(j), 2))
+            out = np.vstack([out, pts[self.world.in_bounds(pts)]])
+        return out[:n]
+
+    def keep(self, pts: np.ndarray) -> np.ndarray:
+        """Mask of samples to keep: all free ones and a ``keep_collision`` share of the others."""
+        hit = self.world.in_collision(pts)
+        return ~hit | (self.rng.random(len(pts)) < self.cfg.keep_collision)
+
+
+def _mixture(cfg: RoadmapConfig) -> np.ndarray:
+    gauss = 1.0 - cfg.uniform_fraction - cfg.boundary_fraction
+    return np.array([gauss, cfg.uniform_fraction, cfg.boundary_fraction])
+
+
+def knn_actions(states: np.ndarray, world: World, k: int, d_max: float) -> np.ndarray:
+    """The ``k`` nearest neighbours within ``d_max`` not across a wall, padded with the state.
+
+    Returns
+    -------
+    (S, k) int32, each row sorted by distance.
+    """
+    n = len(states)
+    own = np.arange(n)
+    dist, idx = cKDTree(states).query(states, k=min(n, 3 * k + 1), distance_upper_bound=d_max)
+    dist, idx = np.atleast_2d(dist), np.atleast_2d(idx)
+    valid = np.isfinite(dist) & (idx != own[:, None])
+    # A move that crosses a wall has both ends within d_max of it: only those rows need the test.
+    near = nearest_on_segments(states, world.segments).distance < d_max
+    rows, cols = np.nonzero(valid & near[:, None])
+    if len(rows):
+        hit = world.blocked(states[rows], states[idx[rows, cols]])
+        valid[rows[hit], cols[hit]] = False
+    order = np.argsort(~valid, axis=1, kind="stable")[:, :k]
+    nb = np.take_along_axis(idx, order, axis=1)
+    ok = np.take_along_axis(valid, order, axis=1)
+    nb = np.where(ok, nb, own[:, None])
+    if nb.shape[1] < k:
+        nb = np.hstack([nb, np.repeat(own[:, None], k - nb.shape[1], axis=1)])
+    return nb.astype(np.int32)
+
+
+def strong_components(neighbors: np.ndarray) -> np.ndarray:
+    """Strongly connected component label of every state of the action graph."""
+    n, k = neighbors.shape
+    rows = np.repeat(np.arange(n), k)
+    graph = csr_matrix((np.ones(n * k), (rows, neighbors.ravel())), shape=(n, n))
+    return connected_components(graph, directed=True, connection="strong")[1]
+
+
+def _connect_steps(
+    states: np.ndarray, labels: np.ndarray, main: int, world: World, d_max: float
+) -> np.ndarray:
+    """States along the shortest unblocked gap from each other component to the main one."""
+    main_idx = np.flatnonzero(labels == main)
+    other = np.flatnonzero(labels != main)
+    if len(other) == 0:
+        return np.empty((0, 2))
+    dist, j = cKDTree(states[main_idx]).query(states[other])
+    best: dict[int, tuple[float, int, int]] = {}
+    for o, d, m in zip(other, dist, main_idx[j], strict=True):
+        lab = labels[o]
+        if lab not in best or d < best[lab][0]:
+            best[lab] = (d, o, m)
+    new = []
+    for _, o, m in best.values():
+        a, b = states[o], states[m]
+        if world.blocked(a[None], b[None])[0]:
+            continue
+        steps = int(np.ceil(np.linalg.norm(b - a) / (0.5 * d_max)))
+        if steps > 1:
+            t = np.linspace(0.0, 1.0, steps + 1)[1:-1, None]
+            new.append(a + t * (b - a))
+    return np.vstack(new) if new else np.empty((0, 2))
+
+
+def _rrt_steps(
+    states: np.ndarray, main_mask: np.ndarray, sampler: _Sampler, cfg: RoadmapConfig, n: int
+) -> np.ndarray:
+    """``n`` RRT extensions from the main component towards fresh samples."""
+    targets = sampler.draw(n)
+    main_idx = np.flatnonzero(main_mask)
+    _, j = cKDTree(states[main_idx]).query(targets)
+    near = states[main_idx[j]]
+    gap = targets - near
+    length = np.linalg.norm(gap, axis=1, keepdims=True)
+    step = np.minimum(length, 0.9 * cfg.d_max) / np.maximum(length, 1e-12)
+    new = near + step * gap
+    ok = ~sampler.world.blocked(near, new) & sampler.keep(new) & (length[:, 0] > 1e-9)
+    return new[ok]
+
+
+def build_roadmap(
+    world: World, config: RoadmapConfig | None = None, progress: bool = True
+) -> Roadmap:
+    """Sample a connected roadmap over ``world``; state 0 is the start and state 1 the goal.
+
+    Raises
+    ------
+    RoadmapError
+        If start and goal are still apart after ``max_rounds`` growth rounds.
+    """
+    cfg = resolve_config(world, config or RoadmapConfig())
+    rng = np.random.default_rng(cfg.seed)
+    sampler = _Sampler(world, cfg, rng)
+    pool = sampler.draw(int(0.85 * cfg.n_states))
+    states = np.vstack([world.start, world.goal, pool[sampler.keep(pool)]])
+    bar = tqdm(total=cfg.n_states, desc="roadmap", unit="state", disable=not progress, leave=False)
+    try:
+        for _ in range(cfg.max_rounds):
+            nb = knn_actions(states, world, cfg.k, cfg.d_max)
+            labels = strong_components(nb)
+            main = labels == labels[0]
+            bar.n = min(int(main.sum()), cfg.n_states)
+            bar.refresh()
+            if main[1] and main.sum() >= cfg.n_states:
+                pruned = _prune(states, main, world, cfg)
+                if pruned is not None and len(pruned[0]) >= cfg.n_states:
+                    return _finish(world, *pruned)
+            grow = [_connect_steps(states, labels, labels[0], world, cfg.d_max)]
+            missing = cfg.n_states - int(main.sum())
+            if missing > 0 or not main[1]:
+                # Near the target, smaller batches keep the overshoot small.
+                n = cfg.batch if not main[1] else min(cfg.batch, max(missing, 8))
+                grow.append(_rrt_steps(states, main, sampler, cfg, n))
+            states = np.vstack([states, *grow])
+    finally:
+        bar.close()
+    raise RoadmapError(
+        world.source,
+        "start/goal",
+        f"start and goal could not be connected in {cfg.max_rounds} growth rounds "
+        "(is the goal walled off? try more states, a larger d_max or waypoints)",
+    )
+
+
+def _prune(
+    states: np.ndarray, main: np.ndarray, world: World, cfg: RoadmapConfig
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Drop states outside the start's component until the kept graph is strongly connected."""
+    for _ in range(10):
+        states = states[main]
+        nb = knn_actions(states, world, cfg.k, cfg.d_max)
+        labels = strong_components(nb)
+        main = labels == labels[0]
+        if not main[1]:
+            return None
+        if main.all():
+            return states, nb
+    return None
+
+
+def _finish(world: World, states: np.ndarray, nb: np.ndarray) -> Roadmap:
+    return Roadmap(
+        states=states,
+        neighbors=nb,
+        features=features(world, states),
+        feature_names=feature_names(world),
+        start=0,
+        goal=1,
+        collision=world.in_collision(states),
+    )
