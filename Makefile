@@ -1,0 +1,61 @@
+# Two commands set everything up: `make demo` and `make test`.
+PY ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed-stamp
+# CI runs the slow tests too, at this fraction of their full size.
+SLOW_SCALE ?= 0.25
+
+.PHONY: venv demo test test-full bench lint format wheel check-wheel lock clean
+
+$(STAMP): requirements.lock pyproject.toml setup.py
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -r requirements.lock
+	$(BIN)/python -m pip install -q --no-deps --no-build-isolation -e .
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/cbnirl precompute semicircle --out runs/demo --force
+
+test: $(STAMP)
+	$(BIN)/pytest -q
+	CBNIRL_SLOW_SCALE=$(SLOW_SCALE) $(BIN)/pytest -q --run-slow -m slow
+
+test-full: $(STAMP)
+	CBNIRL_SLOW_SCALE=1 $(BIN)/pytest -q --run-slow
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_qstar.py
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+format: $(STAMP)
+	$(BIN)/ruff format .
+	$(BIN)/ruff check --fix .
+
+wheel: $(STAMP)
+	rm -rf dist
+	$(BIN)/python -m pip wheel -q --no-deps --no-build-isolation -w dist .
+
+check-wheel: wheel
+	$(BIN)/python .ci/check_wheel.py dist/cbnirl-*.whl
+
+# Re-resolve the pins from pyproject's ranges (torch first, so pip keeps the CPU build).
+lock:
+	rm -rf .venv-lock
+	$(PY) -m venv .venv-lock
+	.venv-lock/bin/python -m pip install -q --upgrade pip setuptools wheel
+	.venv-lock/bin/python -m pip install -q torch==2.13.0
+	.venv-lock/bin/python -m pip install -q ".[test]"
+	( head -2 requirements.lock; .venv-lock/bin/python -m pip freeze --all --exclude-editable \
+	  | grep -v -E '^(pip|cbnirl)[= ]' ) > requirements.lock.new
+	mv requirements.lock.new requirements.lock
+	rm -rf .venv-lock
+
+clean:
+	rm -rf build dist *.egg-info .pytest_cache .ruff_cache
