@@ -11,7 +11,6 @@ import sys
 import sysconfig
 import tempfile
 import zipfile
-from pathlib import Path
 
 REQUIRED = ("cbnirl/sim/assets/worlds/semicircle.json",)
 LAYERS = ("models", "inference", "sim", "analysis")
@@ -45,9 +44,7 @@ def main(wheel: str) -> int:
         zipfile.ZipFile(wheel).extractall(tmp)
         path = f"{tmp}:{sysconfig.get_paths()['purelib']}:{sysconfig.get_paths()['platlib']}"
         env = {"PYTHONPATH": path, "PATH": "/usr/bin:/bin"}
-        run = subprocess.run(
-            [sys.executable, "-S", "-c", PROBE, tmp], cwd=tmp, env=env, text=True
-        )
+        run = subprocess.run([sys.executable, "-S", "-c", PROBE, tmp], cwd=tmp, env=env, text=True)
         if run.returncode != 0:
             return 1
     print(f"{wheel}: {len(names)} files, package data present")
