@@ -143,7 +143,10 @@ def load_demo(path: str | Path, dim: int = 2, world: World | None = None) -> np.
             raise DemoError(source, "<dtype>", f"expected numbers, got dtype {demo.dtype}")
         demo = demo.astype(float)
     elif path.suffix == ".csv":
-        demo = _read_csv(path)
+        try:
+            demo = _read_csv(path)
+        except UnicodeDecodeError:
+            raise DemoError(source, "<file>", "not a UTF-8 text file") from None
     else:
         raise DemoError(source, "<file>", "expected a .csv or .npy file")
     if demo.ndim != 2 or demo.shape[1] != dim:

@@ -129,7 +129,9 @@ def project_demo(
     edge = np.linalg.norm(states[nb] - states[:, None], axis=-1)
     radius = 1.5 * float(edge.max()) if radius is None else float(radius)
     ref = _densify(np.asarray(path, float), 0.25 * float(np.median(edge[edge > 0])))
-    ref_s = arc_length(ref)
+    # Arc length along ``path`` itself (the resampled points lie on it, evenly spaced), not along
+    # the resampled polyline, which cuts corners and would fall behind at every bend.
+    ref_s = np.linspace(0.0, arc_length(np.asarray(path, float))[-1], len(ref))
     first = int(cKDTree(states).query(ref[0])[1])
     last = int(cKDTree(states).query(ref[-1])[1])
     for _ in range(4):

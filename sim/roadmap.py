@@ -40,8 +40,11 @@ class RoadmapConfig:
     uniform_fraction, boundary_fraction : shares of uniform and wall-boundary samples.
     boundary_sigma : std of the boundary samples about the walls.
     keep_collision : probability that a sample inside a wall is kept (a boundary state).
-    batch : RRT samples per growth round.
+    batch : RRT samples per growth round (at least 10% of the current states while start and
+        goal are apart).
     max_rounds : growth rounds before giving up.
+    max_growth : give up once the roadmap holds ``max_growth x n_states`` states without
+        connecting start and goal.
     seed : random seed; the same seed gives the same roadmap.
     """
 
@@ -55,6 +58,7 @@ class RoadmapConfig:
     keep_collision: float = 0.3
     batch: int = 256
     max_rounds: int = 300
+    max_growth: float = 3.0
     seed: int = 0
 
     def to_dict(self) -> dict:
@@ -110,6 +114,7 @@ def _validate(cfg: RoadmapConfig) -> None:
         "keep_collision": 0 <= cfg.keep_collision <= 1,
         "batch": cfg.batch >= 1,
         "max_rounds": cfg.max_rounds >= 1,
+        "max_growth": cfg.max_growth >= 1,
     }
     for name, ok in checks.items():
         if not ok:
@@ -253,7 +258,8 @@ def build_roadmap(
     Raises
     ------
     RoadmapError
-        If start and goal are still apart after ``max_rounds`` growth rounds.
+        If start and goal are still apart after ``max_rounds`` growth rounds or
+        ``max_growth x n_states`` states.
     """
     cfg = resolve_config(world, config or RoadmapConfig())
     rng = np.random.default_rng(cfg.seed)
@@ -272,11 +278,14 @@ def build_roadmap(
                 pruned = _prune(states, main, world, cfg)
                 if pruned is not None and len(pruned[0]) >= cfg.n_states:
                     return _finish(world, *pruned)
+            if not main[1] and len(states) >= cfg.max_growth * cfg.n_states:
+                break
             grow = [_connect_steps(states, labels, labels[0], world, cfg.d_max)]
             missing = cfg.n_states - int(main.sum())
             if missing > 0 or not main[1]:
                 # Near the target, smaller batches keep the overshoot small.
-                n = cfg.batch if not main[1] else min(cfg.batch, max(missing, 8))
+                n = max(cfg.batch, len(states) // 10)
+                n = n if not main[1] else min(cfg.batch, max(missing, 8))
                 grow.append(_rrt_steps(states, main, sampler, cfg, n))
             states = np.vstack([states, *grow])
     finally:
@@ -284,8 +293,8 @@ def build_roadmap(
     raise RoadmapError(
         world.source,
         "start/goal",
-        f"start and goal could not be connected in {cfg.max_rounds} growth rounds "
-        "(is the goal walled off? try more states, a larger d_max or waypoints)",
+        f"start and goal could not be connected ({len(states)} states sampled; is the goal "
+        "walled off? try more states, a larger d_max or waypoints)",
     )
 
 

@@ -138,6 +138,12 @@ def _point(value: Any, source: str, name: str) -> np.ndarray:
     return np.array([_number(c, source, name) for c in value])
 
 
+def _params(value: Any, source: str) -> dict[str, float]:
+    if not isinstance(value, dict):
+        raise WorldError(source, "params", f"expected an object of numbers, got {value!r}")
+    return {str(k): _number(v, source, f"params.{k}") for k, v in value.items()}
+
+
 def _check_fields(data: dict[str, Any], source: str) -> None:
     known = REQUIRED + OPTIONAL
     for key in data:
@@ -215,7 +221,7 @@ def world_from_dict(data: Any, source: str = "<dict>") -> World:
         else np.zeros((0, 2)),
         demo=_points(data["demo"], source, "demo", min_len=2) if "demo" in data else None,
         name=str(data.get("name", Path(source).stem if source.endswith(".json") else source)),
-        params={k: float(v) for k, v in dict(data.get("params", {})).items()},
+        params=_params(data.get("params", {}), source),
         source=source,
     )
     _place(world, world.start, "start")
@@ -236,6 +242,8 @@ def read_world_file(path: str | Path) -> World:
         text = Path(path).read_text()
     except FileNotFoundError:
         raise WorldError(source, "<file>", "no such file") from None
+    except UnicodeDecodeError:
+        raise WorldError(source, "<file>", "not a UTF-8 text file") from None
     except OSError as exc:
         raise WorldError(source, "<file>", f"cannot read: {exc.strerror}") from None
     try:
