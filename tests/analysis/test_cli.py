@@ -1,4 +1,4 @@
-"""The command line: outputs, provenance, and bad input (exit 2, a clear message, nothing written)."""
+"""The command line: outputs, provenance, and bad input (exit 2, a clear message, no output)."""
 
 from __future__ import annotations
 
