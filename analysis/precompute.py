@@ -143,5 +143,12 @@ def write_precompute(
 
 
 def _savez(path: Path, arrays: dict[str, Any]) -> None:
+    """NumPy archive of a NamedTuple's fields; nested NamedTuples are flattened as a_b."""
+    flat: dict[str, np.ndarray] = {}
+    for key, value in arrays.items():
+        if hasattr(value, "_asdict"):
+            flat.update({f"{key}_{k}": np.asarray(v) for k, v in value._asdict().items()})
+        elif value is not None:
+            flat[key] = np.asarray(value)
     with path.open("wb") as fh:
-        np.savez(fh, **{k: np.asarray(v) for k, v in arrays.items()})
+        np.savez(fh, **flat)

@@ -124,8 +124,8 @@ def band_linked(problem: Problem, visited: np.ndarray, zeta: np.ndarray) -> np.n
 
     The stretch is the run of visited states inside the band around the visited state whose
     features are nearest the grid point, bridging gaps of up to ``BAND_GAP`` states outside it
-    (single projection outliers); it is linked when its last in-band state can be reached from
-    its first through band states only.
+    (single projection outliers); it is linked when every in-band state of the stretch can be
+    reached from its first through band states only.
     """
     cand, grid, nb = problem.candidate_features, problem.feature_grid, problem.neighbors
     out = np.zeros(len(grid), dtype=bool)
@@ -141,7 +141,8 @@ def band_linked(problem: Problem, visited: np.ndarray, zeta: np.ndarray) -> np.n
         keep = mask[dst] & (src != dst)
         graph = csr_matrix((np.ones(int(keep.sum())), (src[keep], dst[keep])), shape=(len(nb),) * 2)
         reach = breadth_first_order(graph, int(visited[lo]), return_predecessors=False)
-        out[m] = bool(np.isin(visited[hi], reach))
+        members = visited[lo : hi + 1][inside[lo : hi + 1]]
+        out[m] = bool(np.isin(members, reach).all())
     return out
 
 
@@ -200,7 +201,9 @@ def make_problem(
         grid = feature_grid(selected, min(cfg.grid_size, len(selected)), cfg.grid_method, cfg.seed)
     else:
         grid = np.zeros((0, 0))
-    _, first = np.unique(demo.states, return_index=True)
+    # Candidate subgoals: every visited state, in order, the last one (no action) included, so
+    # the final partition can end where the demonstration does.
+    _, first = np.unique(demo.visited, return_index=True)
     problem = Problem(
         states=roadmap.states,
         neighbors=roadmap.neighbors,
@@ -210,7 +213,7 @@ def make_problem(
         goal=roadmap.goal,
         obs_states=demo.states,
         obs_actions=demo.actions,
-        subgoals=demo.states[np.sort(first)].astype(np.int32),
+        subgoals=demo.visited[np.sort(first)].astype(np.int32),
         candidate_features=cand,
         feature_grid=grid,
         zeta=np.ones(len(cand)),

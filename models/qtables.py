@@ -9,6 +9,7 @@ import numpy as np
 from tqdm import tqdm
 
 from cbnirl.models.errors import ModelInputError, check_index
+from cbnirl.models.layout import ConstraintLayout, constraint_layout, layout_masks
 from cbnirl.models.mdp import constraint_masks
 from cbnirl.models.problem import Problem, validate_problem
 from cbnirl.models.value_iteration import bfs_values, q_values, value_iteration
@@ -35,6 +36,8 @@ class QTables(NamedTuple):
         (C,) int32 sweeps per constraint (BFS: hop diameter).
     seconds : float
         Wall time of the precomputation.
+    layout : ConstraintLayout, optional
+        Which constraint each row is (see :mod:`cbnirl.models.layout`).
     """
 
     q_obs: np.ndarray
@@ -44,6 +47,7 @@ class QTables(NamedTuple):
     solver: str
     iterations: np.ndarray
     seconds: float
+    layout: ConstraintLayout | None = None  # None: the "all" family of constraint_masks
 
 
 def _resolve_solver(solver: str, p_success: float) -> str:
@@ -78,6 +82,7 @@ def precompute_qtables(
     tol: float = 1e-6,
     max_iter: int = 10_000,
     progress: bool = True,
+    family: str = "all",
 ) -> QTables:
     """Solve every (constraint, subgoal) MDP and keep Q at the observed states.
 
@@ -94,16 +99,24 @@ def precompute_qtables(
         Value-iteration sweep cap (ignored by BFS).
     progress : bool
         Show a tqdm progress bar over constraints.
+    family : {"all", "subsets", "none"}
+        The constraint family (:func:`~cbnirl.models.layout.constraint_layout`): ``"all"`` gives
+        C = M + 1 rows, ``"subsets"`` 1 + (2**Kc - 1) M, ``"none"`` 1.
 
     Returns
     -------
     QTables
-        Tables for C = M + 1 constraints and G subgoals.
+        Tables for C constraint rows and G subgoals.
     """
     validate_problem(problem)
     solver = _resolve_solver(solver, float(problem.p_success))
     start = time.perf_counter()
-    masks = constraint_masks(problem)
+    cand = np.asarray(problem.candidate_features)
+    layout = constraint_layout(len(cand), len(problem.feature_grid), family)
+    if family == "all":
+        masks = constraint_masks(problem)
+    else:
+        masks = layout_masks(problem.features, cand, problem.feature_grid, problem.zeta, layout)
     values, q_obs, sweeps = [], [], []
     for mask in tqdm(masks, desc=f"Q-tables ({solver})", unit="constraint", disable=not progress):
         v, it = _solve_constraint(problem, mask, solver, tol, max_iter)
@@ -127,6 +140,7 @@ def precompute_qtables(
         solver=solver,
         iterations=np.asarray(sweeps, dtype=np.int32),
         seconds=time.perf_counter() - start,
+        layout=layout,
     )
 
 

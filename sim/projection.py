@@ -83,6 +83,26 @@ def _layered_graph(
     return graph, layers, offsets
 
 
+def _without_loops(visited: np.ndarray, reference: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cut every cycle out of the visited path (a state seen again rewinds to its first visit).
+
+    The remaining moves are still actions (the state's outgoing edge after the cycle is its own),
+    and the reference stays non-decreasing (a subsequence of it is kept).
+    """
+    out: list[int] = []
+    where: dict[int, int] = {}
+    for pos, s in enumerate(visited.tolist()):
+        if s in where:
+            for dropped in out[where[s] + 1 :]:
+                del where[visited[dropped]]
+            del out[where[s] + 1 :]
+        else:
+            where[s] = len(out)
+            out.append(pos)
+    idx = np.asarray(out)
+    return visited[idx].astype(np.int32), reference[idx]
+
+
 def _observations(nb: np.ndarray, visited: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, ...]:
     """Actions along the visited path; repeated (state, action) pairs are dropped (paper Sec. 3)."""
     seen: set[tuple[int, int]] = set()
@@ -113,7 +133,7 @@ def project_demo(
     weight : float
         The paper's gamma in [0, 1]: 1 is the shortest path, 0 follows the demonstration only.
     radius : float, optional
-        Corridor radius (default: 1.5 x the longest roadmap edge). Doubled up to three times if
+        Corridor radius (default: 1.5 x the longest roadmap edge). Doubled at most twice if
         the corridor does not link the demonstration's ends.
     source : str
         Name used in error messages.
@@ -134,7 +154,7 @@ def project_demo(
     ref_s = np.linspace(0.0, arc_length(np.asarray(path, float))[-1], len(ref))
     first = int(cKDTree(states).query(ref[0])[1])
     last = int(cKDTree(states).query(ref[-1])[1])
-    for _ in range(4):
+    for _ in range(3):
         graph, layers, offsets = _layered_graph(states, nb, ref, radius, weight)
         src = np.searchsorted(layers[0], first)
         dst = np.searchsorted(layers[-1], last)
@@ -149,7 +169,10 @@ def project_demo(
         radius *= 2.0
     else:
         raise RoadmapError(
-            source, "path", "the roadmap has no path along the demonstration (corridor too sparse)"
+            source,
+            "path",
+            f"the roadmap has no path within {radius / 2:.3g} of the demonstration: it is too "
+            "sparse there (use more states or a larger d_max)",
         )
     nodes = [target_node]
     while nodes[-1] != source_node:
@@ -158,8 +181,7 @@ def project_demo(
     layer_of = np.searchsorted(offsets, nodes, side="right") - 1
     state_of = np.concatenate(layers)[nodes]
     keep = np.concatenate([[True], state_of[1:] != state_of[:-1]])
-    visited = state_of[keep].astype(np.int32)
-    reference = ref_s[layer_of[keep]]
+    visited, reference = _without_loops(state_of[keep], ref_s[layer_of[keep]])
     obs_states, obs_actions = _observations(nb, visited, reference)
     return Demonstration(
         np.asarray(path, float), obs_states, obs_actions, visited, reference, radius

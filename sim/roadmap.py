@@ -43,8 +43,9 @@ class RoadmapConfig:
     batch : RRT samples per growth round (at least 10% of the current states while start and
         goal are apart).
     max_rounds : growth rounds before giving up.
-    max_growth : give up once the roadmap holds ``max_growth x n_states`` states without
-        connecting start and goal.
+    max_growth : give up once the roadmap holds ``max_growth x max(n_states, area / d_max**2)``
+        states without connecting start and goal (area / d_max**2 is about the fewest states
+        that can cover the world with edges of at most d_max).
     seed : random seed; the same seed gives the same roadmap.
     """
 
@@ -208,6 +209,24 @@ def strong_components(neighbors: np.ndarray) -> np.ndarray:
     return connected_components(graph, directed=True, connection="strong")[1]
 
 
+def _novel(states: np.ndarray, new: np.ndarray, d_max: float) -> np.ndarray:
+    """Drop proposals within ``d_max / 20`` of an existing state or of each other.
+
+    A gap that did not close is proposed again next round; without this, near-twins pile up
+    (joined by near-zero-length actions).
+    """
+    radius = 0.05 * d_max
+    if len(new) == 0:
+        return new
+    seen, _ = cKDTree(states).query(new)
+    new = new[seen > radius]
+    # Proposals of one batch that share a parent land close together too: keep the first.
+    pairs = cKDTree(new).query_pairs(radius, output_type="ndarray")
+    keep = np.ones(len(new), dtype=bool)
+    keep[pairs.max(axis=1)] = False
+    return new[keep]
+
+
 def _connect_steps(
     states: np.ndarray, labels: np.ndarray, main: int, world: World, d_max: float
 ) -> np.ndarray:
@@ -231,11 +250,15 @@ def _connect_steps(
         if steps > 1:
             t = np.linspace(0.0, 1.0, steps + 1)[1:-1, None]
             new.append(a + t * (b - a))
-    return np.vstack(new) if new else np.empty((0, 2))
+    return _novel(states, np.vstack(new), d_max) if new else np.empty((0, 2))
 
 
 def _rrt_steps(
-    states: np.ndarray, main_mask: np.ndarray, sampler: _Sampler, cfg: RoadmapConfig, n: int
+    states: np.ndarray,
+    main_mask: np.ndarray,
+    sampler: _Sampler,
+    cfg: RoadmapConfig,
+    n: int,
 ) -> np.ndarray:
     """``n`` RRT extensions from the main component towards fresh samples."""
     targets = sampler.draw(n)
@@ -247,7 +270,7 @@ def _rrt_steps(
     step = np.minimum(length, 0.9 * cfg.d_max) / np.maximum(length, 1e-12)
     new = near + step * gap
     ok = ~sampler.world.blocked(near, new) & sampler.keep(new) & (length[:, 0] > 1e-9)
-    return new[ok]
+    return _novel(states, new[ok], cfg.d_max)
 
 
 def build_roadmap(
@@ -266,6 +289,8 @@ def build_roadmap(
     sampler = _Sampler(world, cfg, rng)
     pool = sampler.draw(int(0.85 * cfg.n_states))
     states = np.vstack([world.start, world.goal, pool[sampler.keep(pool)]])
+    area = float(np.prod(world.bounds[2:] - world.bounds[:2]))
+    budget = cfg.max_growth * max(cfg.n_states, area / cfg.d_max**2)
     bar = tqdm(total=cfg.n_states, desc="roadmap", unit="state", disable=not progress, leave=False)
     try:
         for _ in range(cfg.max_rounds):
@@ -278,7 +303,7 @@ def build_roadmap(
                 pruned = _prune(states, main, world, cfg)
                 if pruned is not None and len(pruned[0]) >= cfg.n_states:
                     return _finish(world, *pruned)
-            if not main[1] and len(states) >= cfg.max_growth * cfg.n_states:
+            if not main[1] and len(states) >= budget:
                 break
             grow = [_connect_steps(states, labels, labels[0], world, cfg.d_max)]
             missing = cfg.n_states - int(main.sum())

@@ -14,7 +14,7 @@ import pytest
 from cbnirl.analysis.cli import main
 from cbnirl.sim.builtins import semicircle_dict, sinusoid
 
-SMALL = ["--n-states", "700", "--no-progress"]
+SMALL = ["--n-states", "2500", "--no-progress"]
 
 
 def _write(path: Path, data: dict) -> Path:
@@ -73,7 +73,7 @@ def test_precompute_writes_summary_with_provenance(tmp_path: Path) -> None:
     summary = json.loads((out / "summary.json").read_text())
     prov = summary["provenance"]
     assert prov["seed"] == 3
-    assert prov["config"]["problem"]["roadmap"]["n_states"] == 700
+    assert prov["config"]["problem"]["roadmap"]["n_states"] == 2500
     assert prov["versions"]["numpy"] == np.__version__
     assert "git_commit" in prov
     assert (

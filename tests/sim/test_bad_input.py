@@ -325,7 +325,19 @@ def test_walled_off_goal_raises_roadmap_error(tmp_path: Path) -> None:
     world = read_world_file(path)
     with pytest.raises(RoadmapError) as err:
         build_roadmap(world, RoadmapConfig(n_states=200, max_rounds=4, seed=0), progress=False)
-    assert_names(err.value, str(path), "start/goal", "4 growth rounds")
+    assert_names(err.value, str(path), "start/goal", "could not be connected")
+
+
+def test_walled_off_goal_gives_up_after_max_growth() -> None:
+    data = copy.deepcopy(BASE)
+    data["walls"] = [[[10.0, 0.0], [10.0, 20.0]]]
+    world = world_from_dict(data, "walled_off")
+    cfg = RoadmapConfig(n_states=150, max_growth=2.0, max_rounds=10_000, seed=1)
+    with pytest.raises(RoadmapError) as err:
+        build_roadmap(world, cfg, progress=False)
+    assert_names(err.value, "walled_off", "start/goal")
+    sampled = int(str(err.value).split("(")[1].split()[0])
+    assert 300 <= sampled < 1000  # stops soon after 2 x n_states
 
 
 BAD_CONFIGS = [
@@ -339,6 +351,7 @@ BAD_CONFIGS = [
     ({"keep_collision": 2.0}, "keep_collision"),
     ({"batch": 0}, "batch"),
     ({"max_rounds": 0}, "max_rounds"),
+    ({"max_growth": 0.5}, "max_growth"),
     ({"uniform_fraction": 0.6, "boundary_fraction": 0.5}, "uniform_fraction"),
 ]
 

@@ -130,8 +130,8 @@ def test_rows_sorted_by_distance(built) -> None:
     _, _, rm = built
     dist = np.linalg.norm(rm.states[rm.neighbors] - rm.states[:, None], axis=-1)
     real = rm.neighbors != np.arange(len(rm.states))[:, None]
-    dist = np.where(real, dist, np.inf)
-    assert np.all(np.diff(dist, axis=1) >= 0)
+    dist = np.where(real, dist, 1e9)  # padding sorts last
+    assert np.all(np.diff(dist, axis=1) >= -1e-12)
 
 
 def test_actions_are_the_nearest_free_neighbours(built) -> None:
@@ -147,7 +147,10 @@ def test_actions_are_the_nearest_free_neighbours(built) -> None:
         order = np.flatnonzero(candidates[s])
         expected = order[np.argsort(pair[s, order])]
         real = rm.neighbors[s][rm.neighbors[s] != s]
-        np.testing.assert_array_equal(real, expected[: len(real)])
+        # The nearest free neighbours, in order; equal distances (RRT steps of exactly
+        # 0.9 d_max from one state) may come in either order.
+        assert set(real) <= set(expected)
+        np.testing.assert_allclose(pair[s, real], pair[s, expected[: len(real)]], atol=1e-12)
         if len(real) < cfg.k:
             # Short lists only where there are no more free neighbours (or the k-d search,
             # limited to the 3k nearest, saw mostly blocked ones).
@@ -168,6 +171,7 @@ def test_boundary_states_are_the_collision_states(built) -> None:
 
 
 def test_states_are_distinct(built) -> None:
+    # Regression: a connect step that did not close its gap used to add the same states again.
     _, _, rm = built
     assert len(np.unique(rm.states, axis=0)) == len(rm.states)
 

@@ -220,16 +220,15 @@ def test_queries_agree_with_their_definitions(name: str) -> None:
         world.in_collision(pts), dists.min(axis=1) < 0.5 * world.wall_width
     )
     for j, wall in enumerate(world.walls):
-        brute = np.array(
-            [
-                min(
-                    nearest_on_segments(p[None], s[None]).distance[0]
-                    for s in polyline_segments(wall)
-                )
-                for p in pts[:40]
-            ]
-        )
+        brute = [segment_by_segment(p, wall) for p in pts[:40]]
         np.testing.assert_allclose(dists[:40, j], brute)
+
+
+def segment_by_segment(point: np.ndarray, wall: np.ndarray) -> float:
+    """Distance to a polyline as the smallest distance to any one of its segments."""
+    return min(
+        nearest_on_segments(point[None], s[None]).distance[0] for s in polyline_segments(wall)
+    )
 
 
 @pytest.mark.parametrize("name", WORLDS)
