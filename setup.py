@@ -5,7 +5,7 @@
 top-level ``models``.
 """
 
-from setuptools import find_packages, setup
+from setuptools import find_namespace_packages, setup
 
 LAYERS = ("models", "inference", "sim", "analysis")
 
@@ -14,7 +14,9 @@ def _packages() -> list[str]:
     found = []
     for layer in LAYERS:
         found.append(f"cbnirl.{layer}")
-        found += [f"cbnirl.{layer}.{sub}" for sub in find_packages(where=layer)]
+        # Namespace packages too, so data folders such as sim/assets/worlds are packages.
+        subs = find_namespace_packages(where=layer, exclude=["__pycache__", "*.__pycache__"])
+        found += [f"cbnirl.{layer}.{sub}" for sub in subs]
     return found
 
 

@@ -1,0 +1,215 @@
+"""The blocked Gibbs kernel against the NumPyro model itself, and against exact posteriors."""
+
+from __future__ import annotations
+
+import itertools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from numpyro.infer import MCMC
+from numpyro.infer.util import log_density
+
+from cbnirl.inference.gibbs import (
+    log_joint,
+    loglik_table,
+    make_config,
+    slot_rows,
+    theta_logits,
+    z_logits,
+)
+from cbnirl.inference.kernel import BlockedGibbs
+from cbnirl.models.layout import constraint_layout
+from cbnirl.models.model import Hyper, ModelData, cbnirl_model
+
+FAMILIES = {
+    "cbnirl": ("all", 0.0),
+    "bnirl": ("none", 0.0),
+    "subsets": ("subsets", 0.0),
+    "pitman-yor": ("all", 0.3),
+}
+
+
+def _problem(
+    seed: int,
+    family: str,
+    n_obs: int,
+    n_goals: int,
+    n_grid: int,
+    discount: float,
+    num_slots: int,
+    alpha: float = 2.0,
+):
+    rng = np.random.default_rng(seed)
+    layout = constraint_layout(2, n_grid, family)
+    q = rng.random((layout.n_rows, n_goals, n_obs, 4)).astype(np.float32)
+    data = ModelData(
+        jnp.asarray(q), jnp.asarray(rng.integers(0, 4, n_obs)), jnp.asarray(layout.table)
+    )
+    hyper = Hyper(alpha=alpha, eta=0.8, rho=0.4, num_slots=num_slots, discount=discount)
+    return data, hyper, rng
+
+
+def _random_latent(rng, cfg) -> dict:
+    lat = {
+        "z": jnp.asarray(rng.integers(0, cfg.num_slots, cfg.num_obs), jnp.int32),
+        "g": jnp.asarray(rng.integers(0, cfg.num_goals, cfg.num_slots), jnp.int32),
+    }
+    if cfg.num_switches:
+        lat["c"] = jnp.asarray(rng.integers(0, 2, (cfg.num_slots, cfg.num_switches)), jnp.int32)
+        lat["m"] = jnp.asarray(rng.integers(0, cfg.num_grid, cfg.num_slots), jnp.int32)
+    return lat
+
+
+def _model_logp(data, hyper, latent) -> float:
+    return float(log_density(cbnirl_model, (data, hyper), {}, latent)[0])
+
+
+def _normalise(x) -> np.ndarray:
+    x = np.asarray(x, dtype=np.float64)
+    return x - np.logaddexp.reduce(x)
+
+
+@pytest.mark.parametrize("family", sorted(FAMILIES))
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_log_joint_is_the_model_density(family: str, seed: int) -> None:
+    fam, discount = FAMILIES[family]
+    data, hyper, rng = _problem(seed, fam, 6, 4, 3, discount, num_slots=5)
+    cfg = make_config(data, hyper)
+    loglik = loglik_table(data, hyper.alpha)
+    for _ in range(5):
+        lat = _random_latent(rng, cfg)
+        mine = float(log_joint(lat, loglik, data.table, cfg))
+        assert mine == pytest.approx(_model_logp(data, hyper, lat), abs=2e-4)
+
+
+@pytest.mark.parametrize("family", sorted(FAMILIES))
+@pytest.mark.parametrize("seed", [3, 4])
+def test_z_conditionals_match_log_density(family: str, seed: int) -> None:
+    fam, discount = FAMILIES[family]
+    data, hyper, rng = _problem(seed, fam, 6, 4, 3, discount, num_slots=5)
+    cfg = make_config(data, hyper)
+    loglik = loglik_table(data, hyper.alpha)
+    for _ in range(3):
+        lat = _random_latent(rng, cfg)
+        rows = slot_rows(lat, data.table)
+        for i in range(cfg.num_obs):
+            kernel = _normalise(z_logits(lat["z"], i, rows, lat["g"], loglik, cfg))
+            exact = _normalise(
+                [
+                    _model_logp(data, hyper, {**lat, "z": lat["z"].at[i].set(k)})
+                    for k in range(cfg.num_slots)
+                ]
+            )
+            np.testing.assert_allclose(kernel, exact, atol=2e-4)
+
+
+@pytest.mark.parametrize("family", sorted(FAMILIES))
+def test_theta_conditionals_match_log_density(family: str) -> None:
+    fam, discount = FAMILIES[family]
+    data, hyper, rng = _problem(5, fam, 5, 3, 2, discount, num_slots=3)
+    cfg = make_config(data, hyper)
+    loglik = loglik_table(data, hyper.alpha)
+    lat = _random_latent(rng, cfg)
+    lat["z"] = jnp.asarray([0, 0, 1, 0, 1], jnp.int32)  # slot 2 empty: its conditional is the prior
+    kernel = np.asarray(theta_logits(lat["z"], loglik, data.table, cfg))  # (K, G, P, M)
+    n_pat = 2**cfg.num_switches
+    for k in range(cfg.num_slots):
+        exact = np.zeros((cfg.num_goals, n_pat, cfg.num_grid))
+        for g, p, m in itertools.product(range(cfg.num_goals), range(n_pat), range(cfg.num_grid)):
+            trial = {**lat, "g": lat["g"].at[k].set(g)}
+            if cfg.num_switches:
+                bits = jnp.asarray([(p >> b) & 1 for b in range(cfg.num_switches)], jnp.int32)
+                trial["c"] = lat["c"].at[k].set(bits)
+                trial["m"] = lat["m"].at[k].set(m)
+            exact[g, p, m] = _model_logp(data, hyper, trial)
+        if not cfg.num_switches:
+            exact = exact[:, :1, :1]
+        np.testing.assert_allclose(
+            _normalise(kernel[k].ravel()), _normalise(exact.ravel()), atol=2e-4
+        )
+
+
+def _canonical(z: np.ndarray) -> np.ndarray:
+    """Relabel rows of z by order of first appearance (labels carry no meaning)."""
+    out = np.empty_like(z)
+    for r, row in enumerate(z):
+        seen: dict[int, int] = {}
+        out[r] = [seen.setdefault(int(v), len(seen)) for v in row]
+    return out
+
+
+def _exact_posterior(data, hyper):
+    """Enumerate every labelled z and every slot parameter: exact marginals by brute force."""
+    cfg = make_config(data, hyper)
+    loglik = loglik_table(data, hyper.alpha)
+    zs = np.array(list(itertools.product(range(cfg.num_slots), repeat=cfg.num_obs)))
+    n_pat = 2**cfg.num_switches
+    options = np.array(
+        list(itertools.product(range(cfg.num_goals), range(n_pat), range(cfg.num_grid)))
+    )
+    thetas = np.array(list(itertools.product(range(len(options)), repeat=cfg.num_slots)))
+    opt = options[thetas]  # (T, K, 3)
+    lat = {"g": jnp.asarray(opt[..., 0])}
+    if cfg.num_switches:
+        lat["c"] = jnp.asarray((opt[..., 1:2] >> np.arange(cfg.num_switches)) & 1)
+        lat["m"] = jnp.asarray(opt[..., 2])
+
+    def lj(z, th):
+        return log_joint({"z": z, **th}, loglik, data.table, cfg)
+
+    grid = jax.vmap(lambda z: jax.vmap(lambda th: lj(z, th))(lat))(jnp.asarray(zs))  # (Z, T)
+    grid = np.asarray(grid, np.float64)
+    post = np.exp(grid - np.logaddexp.reduce(grid.ravel()))
+    # Label-invariant summaries: the partition, and obs 0's (subgoal, constraint row).
+    parts = [tuple(r) for r in _canonical(zs)]
+    p_part: dict = {}
+    for key, mass in zip(parts, post.sum(axis=1), strict=True):
+        p_part[key] = p_part.get(key, 0.0) + mass
+    rows = np.asarray(jax.vmap(lambda th: slot_rows(th, data.table))(lat))  # (T, K)
+    g0 = opt[:, :, 0][:, zs[:, 0]].T  # (Z, T)
+    r0 = rows[:, zs[:, 0]].T
+    p_obs0: dict = {}
+    for key, mass in zip(zip(g0.ravel(), r0.ravel(), strict=True), post.ravel(), strict=True):
+        p_obs0[key] = p_obs0.get(key, 0.0) + mass
+    return p_part, p_obs0
+
+
+def _tv(p: dict, q: dict) -> float:
+    keys = set(p) | set(q)
+    return 0.5 * sum(abs(p.get(k, 0.0) - q.get(k, 0.0)) for k in keys)
+
+
+@pytest.mark.parametrize("family", ["cbnirl", "bnirl", "pitman-yor", "subsets"])
+def test_sampler_matches_exact_posterior(family: str) -> None:
+    fam, discount = FAMILIES[family]
+    n_grid = 1 if family == "subsets" else 2
+    data, hyper, _ = _problem(7, fam, 4, 2, n_grid, discount, num_slots=3, alpha=3.0)
+    p_part, p_obs0 = _exact_posterior(data, hyper)
+    mcmc = MCMC(
+        BlockedGibbs(cbnirl_model),
+        num_warmup=500,
+        num_samples=15_000,
+        num_chains=2,
+        chain_method="vectorized",
+        progress_bar=False,
+    )
+    mcmc.run(jax.random.PRNGKey(11), data, hyper)
+    s = {k: np.asarray(v) for k, v in mcmc.get_samples().items()}
+    z = s["z"]
+    q_part: dict = {}
+    for key in map(tuple, _canonical(z)):
+        q_part[key] = q_part.get(key, 0.0) + 1.0 / len(z)
+    rows = np.asarray(
+        jax.vmap(lambda th: slot_rows(th, data.table))(
+            {k: jnp.asarray(v) for k, v in s.items() if k != "z"}
+        )
+    )
+    idx = np.arange(len(z))
+    q_obs0: dict = {}
+    for key in zip(s["g"][idx, z[:, 0]], rows[idx, z[:, 0]], strict=True):
+        q_obs0[key] = q_obs0.get(key, 0.0) + 1.0 / len(z)
+    # Measured: ~0.007 for the correct kernel, 0.037 when CRP counts include z_i itself.
+    assert _tv(p_part, q_part) < 0.02
+    assert _tv(p_obs0, q_obs0) < 0.02
