@@ -1,0 +1,51 @@
+"""The main job: world and demonstration in, a fitted :class:`~cbnirl.analysis.run.Run` out."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from cbnirl.analysis.provenance import provenance
+from cbnirl.analysis.run import Run
+from cbnirl.inference.fit import FitConfig, fit
+from cbnirl.inference.problem import ProblemConfig, prepare
+from cbnirl.models.qtables import precompute_qtables
+from cbnirl.models.variants import get_variant
+from cbnirl.sim.worlds import World
+
+
+def fit_world(
+    world: World,
+    demo_path: np.ndarray | None,
+    problem_cfg: ProblemConfig,
+    fit_cfg: FitConfig,
+    progress: bool = True,
+) -> Run:
+    """Roadmap, projection, Q* tables of the variant's constraint family, then the sampler."""
+    fit_cfg.validate()
+    variant = get_variant(fit_cfg.method)
+    prep = prepare(world, demo_path, problem_cfg, progress=progress)
+    t0 = time.perf_counter()
+    qt = precompute_qtables(prep.problem, progress=progress, family=variant.family)
+    q_seconds = time.perf_counter() - t0
+    result = fit(prep.problem, qt, fit_cfg, progress=progress)
+    config = {
+        "world": world.to_dict(),
+        "problem": prep.config.to_dict(),
+        "fit": fit_cfg.to_dict(),
+        "bands": prep.bands,
+    }
+    seconds = {**prep.seconds, "qstar": q_seconds, "sampling": result.seconds}
+    return Run(
+        world=world,
+        problem=prep.problem,
+        demo_path=prep.demo.path,
+        visited=prep.demo.visited,
+        layout=qt.layout,
+        masks=qt.masks,
+        result=result,
+        config=config,
+        provenance=provenance(config, fit_cfg.seed),
+        seconds=seconds,
+    )
