@@ -6,11 +6,13 @@ Exit codes: 0 success, 2 bad input (a message naming the file, field or value; n
 from __future__ import annotations
 
 import argparse
+import json
 import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from cbnirl.analysis.errors import RunError
 from cbnirl.models.errors import ModelInputError
 from cbnirl.sim.errors import InputError
 
@@ -65,6 +67,45 @@ def _precompute_parser(sub: argparse._SubParsersAction) -> None:
     pre.add_argument("--save-tables", action="store_true", help="also write qtables/problem .npz")
 
 
+def _fit_parser(sub: argparse._SubParsersAction) -> None:
+    from cbnirl.models.variants import REGISTRY
+
+    fit = sub.add_parser("fit", help="fit CBN-IRL (or a variant) and write a run directory")
+    fit.add_argument("--world", required=True, help="built-in name or world JSON")
+    fit.add_argument("--demo", type=Path, help="demonstration CSV (x,y) or NPY (T x 2)")
+    fit.add_argument(
+        "--method", default="cbnirl", help=f"model variant: {', '.join(sorted(REGISTRY))}"
+    )
+    fit.add_argument("--eta", type=float, default=0.1, help="partition concentration (0.1)")
+    fit.add_argument("--alpha", type=float, default=100.0, help="rationality (100)")
+    fit.add_argument("--rho", type=float, default=0.5, help="prior P(constraint switch on)")
+    fit.add_argument("--truncation", type=int, default=10, help="most partitions, K (10)")
+    fit.add_argument("--chains", type=int, default=4)
+    fit.add_argument("--warmup", type=int, default=500)
+    fit.add_argument("--samples", type=int, default=3000)
+    fit.add_argument("--chain-method", choices=["vectorized", "sequential"], default="vectorized")
+    fit.add_argument(
+        "--anneal",
+        type=float,
+        metavar="T",
+        help="MAP search: cool the conditionals to temperature T during warm-up (draws are then "
+        "not posterior samples)",
+    )
+    fit.add_argument("--seed", type=int, default=0, help="seed of roadmap and sampler (0)")
+    fit.add_argument("--n-states", type=int, default=5000, help="roadmap states (5000)")
+    fit.add_argument("--k", type=int, default=12, help="actions per state (12)")
+    fit.add_argument("--d-max", type=float, default=2.0, help="longest roadmap edge (2)")
+    fit.add_argument("--gamma", type=float, default=0.95)
+    fit.add_argument("--p-success", type=float, default=1.0)
+    fit.add_argument("--zeta", default="auto", help="constraint tolerance or 'auto' (default)")
+    fit.add_argument("--grid-size", type=int, default=10, help="M, constraint means (10)")
+    fit.add_argument("--out", type=Path, required=True, help="run directory to create")
+    fit.add_argument("--force", action="store_true", help="replace an existing run directory")
+    fit.add_argument("--no-progress", action="store_true", help="hide progress bars")
+    rep = sub.add_parser("report", help="rebuild report.html of a saved run")
+    rep.add_argument("run_dir", type=Path)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``cbnirl``."""
     parser = argparse.ArgumentParser(
@@ -74,6 +115,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="cmd", required=True)
     _world_parser(sub)
     _precompute_parser(sub)
+    _fit_parser(sub)
     return parser
 
 
@@ -83,7 +125,7 @@ def _config(args: argparse.Namespace):
 
     roadmap = RoadmapConfig(n_states=args.n_states, k=args.k, d_max=args.d_max, seed=args.seed)
     extra = {}
-    if hasattr(args, "gamma"):
+    if hasattr(args, "zeta"):
         zeta = args.zeta if args.zeta == "auto" else _float(args.zeta, "--zeta")
         extra = dict(
             gamma=args.gamma, p_success=args.p_success, zeta=zeta, grid_size=args.grid_size
@@ -182,10 +224,65 @@ def _cmd_precompute(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _fit_config(args: argparse.Namespace):
+    from cbnirl.inference.fit import FitConfig
+
+    return FitConfig(
+        method=args.method,
+        alpha=args.alpha,
+        eta=args.eta,
+        rho=args.rho,
+        num_slots=args.truncation,
+        chains=args.chains,
+        warmup=args.warmup,
+        samples=args.samples,
+        seed=args.seed,
+        chain_method=args.chain_method,
+        anneal_final_temperature=args.anneal,
+    )
+
+
+def _cmd_fit(args: argparse.Namespace) -> int:
+    from cbnirl.analysis.fitjob import fit_world
+    from cbnirl.analysis.report import print_summary, write_report
+    from cbnirl.analysis.run import save_run
+
+    if args.out.exists() and not args.force:
+        raise CliError(f"{args.out}: exists (use --force to replace it)")
+    fit_cfg = _fit_config(args)
+    fit_cfg.validate()
+    world, demo = _load(args)
+    run = fit_world(world, demo, _config(args), fit_cfg, progress=not args.no_progress)
+    out = save_run(run, args.out, force=args.force, report=write_report)
+    print_summary(run, json.loads((out / "metrics.json").read_text()))
+    print(f"run:    {out}")
+    print(f"report: {out / 'report.html'}")
+    return EXIT_OK
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    import shutil
+    import tempfile
+
+    from cbnirl.analysis.report import print_summary, write_report
+    from cbnirl.analysis.run import load_run, metrics_dict
+
+    run, tree = load_run(args.run_dir)
+    with tempfile.TemporaryDirectory(dir=args.run_dir) as tmp:
+        write_report(run, tree, Path(tmp))
+        for item in Path(tmp).iterdir():
+            shutil.move(str(item), args.run_dir / item.name)  # same folder: atomic renames
+    print_summary(run, metrics_dict(run, tree))
+    print(f"report: {args.run_dir / 'report.html'}")
+    return EXIT_OK
+
+
 COMMANDS = {
     ("world", "make"): _cmd_world_make,
     ("world", "show"): _cmd_world_show,
     ("precompute", None): _cmd_precompute,
+    ("fit", None): _cmd_fit,
+    ("report", None): _cmd_report,
 }
 
 
@@ -195,7 +292,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = COMMANDS[(args.cmd, getattr(args, "world_cmd", None))]
     try:
         return command(args)
-    except (InputError, ModelInputError, CliError) as exc:
+    except (InputError, ModelInputError, CliError, RunError) as exc:
         print(f"cbnirl: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
     except FileExistsError as exc:

@@ -3,6 +3,7 @@ quantities (raw slot labels switch between chains, so their R-hat means nothing)
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 # numpyro before arviz: with lazy arviz loading the other order broke from_numpyro (STACK.md).
@@ -67,9 +68,13 @@ def diagnose(tree: xr.DataTree) -> dict[str, Any]:
     enough = n_chains >= 2 and n_draws >= 4
     if not enough:
         out["note"] = "R-hat needs at least 2 chains with 4 draws each; run with --chains 2 or more"
-    rhat = azs.rhat(tree, var_names=list(DIAGNOSED)) if enough else None
-    bulk = azs.ess(tree, var_names=list(DIAGNOSED), method="bulk")
-    tail = azs.ess(tree, var_names=list(DIAGNOSED), method="tail")
+    # Constant draws (e.g. one partition throughout) make arviz divide 0 by 0: the NaN it
+    # returns is reported as None below, so its warning is noise.
+    with np.errstate(invalid="ignore", divide="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        rhat = azs.rhat(tree, var_names=list(DIAGNOSED)) if enough else None
+        bulk = azs.ess(tree, var_names=list(DIAGNOSED), method="bulk")
+        tail = azs.ess(tree, var_names=list(DIAGNOSED), method="tail")
     for name in DIAGNOSED:
         entry = {
             "ess_bulk": _reduce(bulk[name], min),

@@ -12,6 +12,7 @@ import numpy as np
 import xarray as xr
 
 from cbnirl.analysis.diagnostics import diagnose, to_datatree
+from cbnirl.analysis.errors import RunError
 from cbnirl.analysis.io import atomic_dir, atomic_write, atomic_write_json
 from cbnirl.inference.fit import FitConfig, FitResult
 from cbnirl.inference.posterior import derived, posterior_mode
@@ -36,10 +37,6 @@ PROBLEM_DIMS = {
     "layout_grid_index": ["row"],
     "masks": ["row", "state"],
 }
-
-
-class RunError(ValueError):
-    """A run directory that is missing, incomplete, corrupt or not a cbnirl run."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -127,7 +124,8 @@ def metrics_dict(run: Run, tree: xr.DataTree) -> dict[str, Any]:
     }
 
 
-def _tree(run: Run) -> xr.DataTree:
+def run_tree(run: Run) -> xr.DataTree:
+    """The run as the ArviZ DataTree that ``posterior.nc`` stores."""
     p = run.problem
     attrs = {
         "format": FORMAT,
@@ -149,7 +147,7 @@ def save_run(run: Run, out: str | Path, force: bool = False, report=None) -> Pat
 
     ``report(run, tree, folder)`` (optional) writes ``report.html`` and its figures.
     """
-    tree = _tree(run)
+    tree = run_tree(run)
     with atomic_dir(out, force=force) as tmp:
         atomic_write_json(tmp / "config.json", {**run.config, "provenance": run.provenance})
         atomic_write(tmp / "posterior.nc", lambda path: tree.to_netcdf(path, engine="h5netcdf"))

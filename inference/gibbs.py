@@ -4,10 +4,23 @@ Block 1 resamples each assignment z_i in turn given the others (counts exclude i
 are empty are the "new partition" options: before each z_i update their parameters are redrawn
 from the prior (Neal's algorithm 8; with the padded model this is the exact Gibbs conditional of
 an empty slot). Block 2 draws every slot's (subgoal, switches, mean index) from its exact
-conditional, enumerated over all G x 2**n_switches x M options (empty slots: the prior).
+conditional over all G x 2**n_switches x M options (empty slots: the prior).
 
-All randomness of a sweep is drawn in bulk (Gumbel noise for every categorical), which keeps the
-sequential z loop to a few small gathers per observation.
+Speed (see ``benchmarks/bench_gibbs.py``). The z loop is sequential, so on a CPU its cost is the
+number of tiny operations per observation, not arithmetic. Hence:
+
+* Block 1 only needs, per slot, the *cell* ``row * G + g`` of its parameters (Block 2 redraws
+  every slot's parameters from scratch, whatever Block 1 left), and the slot counts. Both live in
+  the loop carry and are updated with one-hot arithmetic (no scatter, which is slow on CPU and
+  slower still under ``vmap``); the old z_i comes in as a scan input, the new one goes out.
+* The log-likelihoods are stored observation-major, ``(N, C * G)``, so observation i's K slot
+  likelihoods are one small gather from one contiguous row.
+* All randomness of a sweep is drawn in bulk before the loop (Gumbel noise, fresh prior cells).
+* Block 2 gets every slot's scores with one matmul, then samples (switch pattern, mean index)
+  from its marginal and the subgoal given it: exact, with K (P M + G) Gumbel draws instead of
+  K G P M.
+* The log joint of the new state is assembled from the counts and scores already at hand; it
+  is the same density as :func:`log_joint` (the tests check that one against the model).
 """
 
 from __future__ import annotations
@@ -18,7 +31,7 @@ import jax
 import jax.numpy as jnp
 
 from cbnirl.models.model import Hyper, ModelData, switch_pattern
-from cbnirl.models.partitions import TruncatedPartition
+from cbnirl.models.partitions import TruncatedPartition, log_eppf, log_labelling
 
 
 class GibbsConfig(NamedTuple):
@@ -56,6 +69,14 @@ class GibbsState(NamedTuple):
     rng_key: jax.Array
 
 
+class SweepArrays(NamedTuple):
+    """The model's arrays in the layouts a sweep reads (built once per fit)."""
+
+    by_obs: jnp.ndarray  # (N, C * G) float32: ``by_obs[i, c * G + g] = L[c, g, i]``
+    table: jnp.ndarray  # (2**n_sw, M) int32 Q-table row of each (switch pattern, mean index)
+    row_cdf: jnp.ndarray  # (C,) cumulative prior probability of each row
+
+
 def make_config(data: ModelData, hyper: Hyper) -> GibbsConfig:
     """The static configuration of the sampler of ``cbnirl_model(data, hyper)``."""
     _, n_goals, n_obs, _ = data.q_obs.shape
@@ -77,6 +98,14 @@ def loglik_table(data: ModelData, alpha: float) -> jnp.ndarray:
     logp = jax.nn.log_softmax(alpha * jnp.asarray(data.q_obs, jnp.float32), axis=-1)
     n_obs = logp.shape[2]
     return logp[:, :, jnp.arange(n_obs), jnp.asarray(data.actions)]
+
+
+def sweep_arrays(loglik: jnp.ndarray, table: jnp.ndarray, cfg: GibbsConfig) -> SweepArrays:
+    """``loglik (C, G, N)`` transposed to observation-major cells, and the constraint table."""
+    n_rows, n_goals, n_obs = loglik.shape
+    by_obs = jnp.asarray(loglik, jnp.float32).reshape(n_rows * n_goals, n_obs).T
+    table = jnp.asarray(table, jnp.int32)
+    return SweepArrays(by_obs, table, _row_prior_cdf(table, n_rows, cfg))
 
 
 def slot_rows(latent: dict, table: jnp.ndarray) -> jnp.ndarray:
@@ -117,34 +146,91 @@ def _switch_bits(pattern: jnp.ndarray, n_switches: int) -> jnp.ndarray:
     return ((pattern[..., None] >> jnp.arange(n_switches)) & 1).astype(jnp.int32)
 
 
-def prior_theta(key: jax.Array, cfg: GibbsConfig, shape: tuple) -> dict:
-    """Slot parameters drawn from the prior, each of shape ``shape`` (+ switches)."""
-    kg, kc, km = jax.random.split(key, 3)
-    out = {"g": jax.random.randint(kg, shape, 0, cfg.num_goals)}
-    if cfg.num_switches:
-        out["c"] = jax.random.bernoulli(kc, cfg.rho, shape + (cfg.num_switches,)).astype(jnp.int32)
-        out["m"] = jax.random.randint(km, shape, 0, cfg.num_grid)
-    return out
+def _uniform(key: jax.Array, shape: tuple) -> jnp.ndarray:
+    """Uniform on (0, 1] from one 32-bit draw each (24-bit resolution, as float32 allows)."""
+    bits = jax.random.bits(key, shape, jnp.uint32)
+    return ((bits >> 8) + 1).astype(jnp.float32) * 2.0**-24
+
+
+def _inverse_cdf(weights: jnp.ndarray, u: jnp.ndarray) -> jnp.ndarray:
+    """Index drawn with probability ``weights / weights.sum()`` along the last axis, from
+    ``u`` in (0, 1]: the first index whose cumulative weight reaches ``u`` times the total."""
+    cum = jnp.cumsum(weights, axis=-1)
+    return jnp.sum(cum < u[..., None] * cum[..., -1:], axis=-1, dtype=jnp.int32)
+
+
+def _sample_logits(logits: jnp.ndarray, u: jnp.ndarray) -> jnp.ndarray:
+    """Categorical draw from unnormalised log-probabilities along the last axis.
+
+    One uniform per draw instead of one Gumbel per category: random bits, not arithmetic,
+    dominate a sweep's cost on a CPU.
+    """
+    return _inverse_cdf(jnp.exp(logits - logits.max(axis=-1, keepdims=True)), u)
+
+
+def _row_prior_cdf(table: jnp.ndarray, n_rows: int, cfg: GibbsConfig) -> jnp.ndarray:
+    """Cumulative prior probability of the Q-table rows, ``(C,)``: (pattern, m) pushed through
+    the table (pattern 0 maps every m to row 0)."""
+    option = jnp.broadcast_to(jnp.exp(_log_switch_prior(cfg))[:, None] / cfg.num_grid, table.shape)
+    return jnp.cumsum(jnp.zeros(n_rows).at[table.ravel()].add(option.ravel()))
+
+
+def prior_cells(key: jax.Array, arrays: SweepArrays, cfg: GibbsConfig, shape: tuple):
+    """Cells ``row * G + g`` of slot parameters drawn from the prior, each of shape ``shape``.
+
+    ``g`` is ``bits mod G`` (bias below ``G / 2**32``), the row an inverse-CDF draw.
+    """
+    kg, kr = jax.random.split(key)
+    g = (jax.random.bits(kg, shape, jnp.uint32) % cfg.num_goals).astype(jnp.int32)
+    if not cfg.num_switches:
+        return g
+    u = _uniform(kr, shape) * arrays.row_cdf[-1]
+    row = jnp.searchsorted(arrays.row_cdf, u, side="left").astype(jnp.int32)
+    return jnp.minimum(row, arrays.row_cdf.shape[0] - 1) * cfg.num_goals + g
+
+
+def crp_log_weights(counts: jnp.ndarray, cfg: GibbsConfig) -> jnp.ndarray:
+    """``log p(z_i = k | z_-i)`` up to a constant, from the counts ``(K,)`` that exclude i.
+
+    An occupied slot gets ``n_k - d``; the ``eta + J d`` of a new block is shared evenly among
+    the ``K - J`` empty slots (the labelling of the padded prior).
+    """
+    k = cfg.num_slots
+    occupied = counts > 0
+    n_blocks = occupied.sum(-1, keepdims=True)
+    new = jnp.log(cfg.eta + n_blocks * cfg.discount) - jnp.log(jnp.maximum(k - n_blocks, 1))
+    old = jnp.log(jnp.maximum(counts - cfg.discount, 1e-30))
+    return jnp.where(occupied, old, new)
 
 
 def z_logits(
     z: jnp.ndarray, i: int, rows: jnp.ndarray, g: jnp.ndarray, loglik: jnp.ndarray, cfg: GibbsConfig
 ) -> jnp.ndarray:
-    """Unnormalised log conditional of z_i over the K slots (temperature 1)."""
-    k = cfg.num_slots
-    counts = jax.nn.one_hot(z, k, dtype=jnp.float32).sum(0)
+    """Unnormalised log conditional of z_i over the K slots (temperature 1).
+
+    The readable form of what :func:`_block_z` computes from its carried counts and cells.
+    """
+    counts = jax.nn.one_hot(z, cfg.num_slots, dtype=jnp.float32).sum(0)
     counts = counts.at[z[i]].add(-1.0)
-    n_blocks = jnp.sum(counts > 0)
-    new = jnp.log(cfg.eta + n_blocks * cfg.discount) - jnp.log(jnp.maximum(k - n_blocks, 1))
-    old = jnp.log(jnp.maximum(counts - cfg.discount, 1e-30))
-    prior = jnp.where(counts > 0, old, new)
-    return prior + loglik[rows, g, i]
+    return crp_log_weights(counts, cfg) + loglik[rows, g, i]
+
+
+def slot_scores(z: jnp.ndarray, by_obs: jnp.ndarray, cfg: GibbsConfig) -> jnp.ndarray:
+    """``scores[k, c * G + g]``: summed log-likelihood of slot k's members under cell (c, g).
+
+    One ``(K, N) @ (N, C G)`` matmul; empty slots score 0.
+    """
+    members = jax.nn.one_hot(z, cfg.num_slots, dtype=by_obs.dtype, axis=0)  # (K, N)
+    return members @ by_obs
 
 
 def theta_logits(z: jnp.ndarray, loglik: jnp.ndarray, table: jnp.ndarray, cfg: GibbsConfig):
-    """Unnormalised log conditional of every slot's (g, pattern, m), ``(K, G, P, M)``."""
-    members = jax.nn.one_hot(z, cfg.num_slots, dtype=loglik.dtype)  # (N, K)
-    scores = jnp.einsum("nk,cgn->kcg", members, loglik)  # (K, C, G)
+    """Unnormalised log conditional of every slot's (g, pattern, m), ``(K, G, P, M)``.
+
+    The readable, fully enumerated form of what :func:`_block_theta` samples in two stages.
+    """
+    arrays = sweep_arrays(loglik, table, cfg)
+    scores = slot_scores(z, arrays.by_obs, cfg).reshape(cfg.num_slots, -1, cfg.num_goals)
     by_option = scores[:, table, :]  # (K, P, M, G)
     logits = jnp.moveaxis(by_option, -1, 1) - jnp.log(cfg.num_goals)
     if cfg.num_switches:
@@ -152,47 +238,87 @@ def theta_logits(z: jnp.ndarray, loglik: jnp.ndarray, table: jnp.ndarray, cfg: G
     return logits
 
 
-def _temperature(iteration: jnp.ndarray, anneal: Anneal | None) -> jnp.ndarray:
+def _inverse_temperature(iteration: jnp.ndarray, anneal: Anneal | None):
     if anneal is None:
-        return jnp.asarray(1.0)
+        return 1.0
     span = max(anneal.stop - anneal.start, 1)
     frac = jnp.clip((iteration - anneal.start) / span, 0.0, 1.0)
-    return jnp.exp(frac * jnp.log(anneal.final_temperature))
+    return jnp.exp(-frac * jnp.log(anneal.final_temperature))
 
 
-def _block_z(latent, loglik, table, cfg, key, temperature):
+class _Visit(NamedTuple):
+    """Scan input of observation i."""
+
+    z_old: jnp.ndarray  # () its assignment before this sweep
+    fresh: jnp.ndarray  # (K,) prior cells for the slots that are empty when i is visited
+    u: jnp.ndarray  # () uniform for the draw
+    lik: jnp.ndarray  # (C * G,) its log-likelihood under every cell
+
+
+def _block_z(z, cells, arrays: SweepArrays, cfg: GibbsConfig, key, inv_t):
+    """Block 1: every z_i in turn. Returns the new z and the final slot counts."""
     n, k = cfg.num_obs, cfg.num_slots
-    k_gumbel, k_fresh = jax.random.split(key)
-    gumbel = jax.random.gumbel(k_gumbel, (n, k))
-    fresh = prior_theta(k_fresh, cfg, (n, k))
+    k_u, k_fresh = jax.random.split(key)
+    visits = _Visit(
+        z, prior_cells(k_fresh, arrays, cfg, (n, k)), _uniform(k_u, (n,)), arrays.by_obs
+    )
+    slots = jnp.arange(k, dtype=jnp.int32)
+    counts = jnp.sum(z[:, None] == slots, axis=0, dtype=jnp.int32)
 
-    def body(i, lat):
-        counts = jax.nn.one_hot(lat["z"], k, dtype=jnp.int32).sum(0)
-        empty = counts == 0
-        lat = {
-            name: jnp.where(empty if v.ndim == 1 else empty[:, None], fresh[name][i], v)
-            if name != "z"
-            else v
-            for name, v in lat.items()
-        }
-        rows = slot_rows(lat, table)
-        logits = z_logits(lat["z"], i, rows, lat["g"], loglik, cfg) / temperature
-        lat["z"] = lat["z"].at[i].set(jnp.argmax(logits + gumbel[i]).astype(lat["z"].dtype))
-        return lat
+    def visit(carry, x: _Visit):
+        counts, cells = carry
+        cells = jnp.where(counts == 0, x.fresh, cells)  # empty slots: parameters from the prior
+        counts = counts - (slots == x.z_old)  # exclude i
+        logits = (crp_log_weights(counts, cfg) + x.lik[cells]) * inv_t
+        z_new = _sample_logits(logits, x.u)
+        return (counts + (slots == z_new), cells), z_new
 
-    return jax.lax.fori_loop(0, n, body, latent)
+    (counts, _), z = jax.lax.scan(visit, (counts, cells), visits)
+    return z, counts
 
 
-def _block_theta(latent, loglik, table, cfg, key, temperature):
-    logits = theta_logits(latent["z"], loglik, table, cfg) / temperature
-    flat = logits.reshape(cfg.num_slots, -1)
-    pick = jnp.argmax(flat + jax.random.gumbel(key, flat.shape), axis=1)
-    g, pattern, m = jnp.unravel_index(pick, logits.shape[1:])
-    out = {"z": latent["z"], "g": g.astype(latent["g"].dtype)}
+def _block_theta(z, arrays: SweepArrays, cfg: GibbsConfig, key, inv_t):
+    """Block 2: every slot's (g, pattern, m) from its exact conditional.
+
+    Two exact stages: (pattern, m) from its marginal ``logsumexp_g``, then g given its row. The
+    uniform priors of g and m are constants and drop out. Returns the new parameters (as latent
+    sites), their rows, and the untempered scores (for the log joint).
+    """
+    k, n_goals = cfg.num_slots, cfg.num_goals
+    n_pat, n_grid = arrays.table.shape
+    scores = slot_scores(z, arrays.by_obs, cfg).reshape(k, -1, n_goals)  # (K, C, G)
+    tempered = scores * inv_t
+    k_opt, k_goal = jax.random.split(key)
+    option = jax.nn.logsumexp(tempered, axis=-1)[:, arrays.table]  # (K, P, M)
+    if cfg.num_switches:
+        option = option + (_log_switch_prior(cfg) * inv_t)[:, None]
+    option = option.reshape(k, n_pat * n_grid)
+    pick = _sample_logits(option, _uniform(k_opt, (k,)))
+    pattern, m = pick // n_grid, pick % n_grid
+    rows = arrays.table[pattern, m]
+    by_goal = jnp.take_along_axis(tempered, rows[:, None, None], axis=1)[:, 0]  # (K, G)
+    g = _sample_logits(by_goal, _uniform(k_goal, (k,)))
+    out = {"z": z, "g": g.astype(jnp.int32)}
     if cfg.num_switches:
         out["c"] = _switch_bits(pattern, cfg.num_switches)
-        out["m"] = m.astype(latent["m"].dtype)
-    return out
+        out["m"] = m.astype(jnp.int32)
+    return out, rows, scores
+
+
+def _log_joint_from_parts(latent, counts, rows, scores, cfg: GibbsConfig):
+    """:func:`log_joint` from the slot counts and scores: the same density, no N-sized gather.
+
+    The likelihood of the members of slot k under its parameters is ``scores[k, row_k, g_k]``
+    (empty slots score 0).
+    """
+    prior_z = log_eppf(counts, cfg.eta, cfg.discount) + log_labelling(counts)
+    slots = jnp.arange(cfg.num_slots)
+    lik = scores[slots, rows, latent["g"]].sum()
+    return prior_z + log_theta_prior(latent, cfg) + lik
+
+
+def _cells(latent: dict, table: jnp.ndarray, cfg: GibbsConfig) -> jnp.ndarray:
+    return slot_rows(latent, table) * cfg.num_goals + latent["g"]
 
 
 def init_state(latent: dict, loglik, table, cfg: GibbsConfig, rng_key: jax.Array) -> GibbsState:
@@ -208,17 +334,17 @@ def init_state(latent: dict, loglik, table, cfg: GibbsConfig, rng_key: jax.Array
 
 
 def step(
-    state: GibbsState, loglik, table, cfg: GibbsConfig, anneal: Anneal | None = None
+    state: GibbsState, arrays: SweepArrays, cfg: GibbsConfig, anneal: Anneal | None = None
 ) -> GibbsState:
     """One sweep: Block 1 (every z_i) then Block 2 (every slot's parameters)."""
     key, k1, k2 = jax.random.split(state.rng_key, 3)
-    temperature = _temperature(state.iteration, anneal)
-    latent = _block_z(state.latent, loglik, table, cfg, k1, temperature)
-    latent = _block_theta(latent, loglik, table, cfg, k2, temperature)
-    counts = jax.nn.one_hot(latent["z"], cfg.num_slots).sum(0)
+    inv_t = _inverse_temperature(state.iteration, anneal)
+    cells = _cells(state.latent, arrays.table, cfg)
+    z, counts = _block_z(state.latent["z"], cells, arrays, cfg, k1, inv_t)
+    latent, rows, scores = _block_theta(z, arrays, cfg, k2, inv_t)
     return GibbsState(
         latent=latent,
-        log_joint=log_joint(latent, loglik, table, cfg),
+        log_joint=_log_joint_from_parts(latent, counts, rows, scores, cfg),
         n_occupied=jnp.sum(counts > 0),
         iteration=state.iteration + 1,
         rng_key=key,

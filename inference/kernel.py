@@ -17,6 +17,7 @@ from cbnirl.inference.gibbs import (
     loglik_table,
     make_config,
     step,
+    sweep_arrays,
 )
 from cbnirl.models.model import Hyper, ModelData
 
@@ -63,7 +64,7 @@ class BlockedGibbs(MCMCKernel):
         cfg = make_config(data, hyper)
         loglik = loglik_table(data, hyper.alpha)
         table = jnp.asarray(data.table)
-        self._cache = (cfg, loglik, table)
+        self._cache = (cfg, loglik, table, sweep_arrays(loglik, table, cfg))
         return data, hyper
 
     def _prior_latent(self, key: jax.Array, data: ModelData, hyper: Hyper) -> dict:
@@ -72,7 +73,7 @@ class BlockedGibbs(MCMCKernel):
 
     def init(self, rng_key, num_warmup, init_params, model_args, model_kwargs) -> GibbsState:
         data, hyper = self._setup(model_args, model_kwargs)
-        cfg, loglik, table = self._cache
+        cfg, loglik, table, _ = self._cache
         keys = rng_key if jnp.ndim(rng_key) == 2 else rng_key[None]
         states = []
         for j, key in enumerate(keys):
@@ -89,8 +90,8 @@ class BlockedGibbs(MCMCKernel):
         return states[0]
 
     def sample(self, state: GibbsState, model_args, model_kwargs) -> GibbsState:
-        cfg, loglik, table = self._cache
-        fn = partial(step, loglik=loglik, table=table, cfg=cfg, anneal=self.anneal)
+        cfg, _, _, arrays = self._cache
+        fn = partial(step, arrays=arrays, cfg=cfg, anneal=self.anneal)
         if jnp.ndim(state.rng_key) == 2:
             return jax.vmap(fn)(state)
         return fn(state)

@@ -1,0 +1,7 @@
+"""Errors of the analysis layer (kept import-light: the CLI catches them before heavy imports)."""
+
+from __future__ import annotations
+
+
+class RunError(ValueError):
+    """A run directory that is missing, incomplete, corrupt or not a cbnirl run."""
