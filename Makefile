@@ -18,7 +18,7 @@ $(STAMP): requirements.lock pyproject.toml setup.py
 venv: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/cbnirl precompute semicircle --out runs/demo --force
+	$(BIN)/cbnirl fit --world semicircle --out runs/demo --force
 
 test: $(STAMP)
 	$(BIN)/pytest -q
