@@ -9,6 +9,8 @@ of partitions with more than ``K`` blocks, which MCMC never needs.
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
 from jax.scipy.special import gammaln
@@ -86,7 +88,7 @@ class TruncatedPartition(Distribution):
         Where all K slots are taken, new blocks are refused (the truncation), so draws with
         more than K blocks in the untruncated process are folded into existing blocks.
         """
-        keys = jax.random.split(key, max(1, int(jnp.prod(jnp.array(sample_shape or (1,))))))
+        keys = jax.random.split(key, max(1, math.prod(sample_shape)))
         draws = jax.vmap(self._sample_one)(keys)
         return draws.reshape(tuple(sample_shape) + (self.num_items,))
 
