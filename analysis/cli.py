@@ -38,16 +38,31 @@ def _world_parser(sub: argparse._SubParsersAction) -> None:
     show.add_argument("--out", type=Path, help="PNG to write (default: runs/<world>.png)")
 
 
-def _problem_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "world", help="built-in name (semicircle, sinusoid[:h=..,w=..,theta0=..]) or JSON"
-    )
+WORLD_HELP = "built-in name (semicircle, sinusoid[:h=..,w=..,theta0=..]) or JSON"
+
+
+def _problem_args(p: argparse.ArgumentParser, world_flag: bool = False) -> None:
+    """WORLD, demonstration and roadmap options (``world show`` and ``precompute``, ``fit``)."""
+    if world_flag:
+        p.add_argument("--world", required=True, help=WORLD_HELP)
+    else:
+        p.add_argument("world", help=WORLD_HELP)
     p.add_argument("--demo", type=Path, help="demonstration CSV (x,y) or NPY (T x 2)")
-    p.add_argument("--seed", type=int, default=0, help="roadmap seed (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="seed of roadmap and sampler (default 0)")
     p.add_argument("--n-states", type=int, default=5000, help="roadmap states (default 5000)")
     p.add_argument("--k", type=int, default=12, help="actions per state (default 12)")
     p.add_argument("--d-max", type=float, default=2.0, help="longest roadmap edge (default 2)")
     p.add_argument("--no-progress", action="store_true", help="hide progress bars")
+
+
+def _mdp_args(p: argparse.ArgumentParser) -> None:
+    """MDP and constraint options (``precompute`` and ``fit``)."""
+    p.add_argument("--gamma", type=float, default=0.95, help="discount (default 0.95)")
+    p.add_argument(
+        "--p-success", type=float, default=1.0, help="intended-move probability (default 1)"
+    )
+    p.add_argument("--zeta", default="auto", help="constraint tolerance or 'auto' (default)")
+    p.add_argument("--grid-size", type=int, default=10, help="M, constraint means (default 10)")
 
 
 def _precompute_parser(sub: argparse._SubParsersAction) -> None:
@@ -55,12 +70,7 @@ def _precompute_parser(sub: argparse._SubParsersAction) -> None:
         "precompute", help="roadmap, projected demo and every Q* table, with a summary and a PNG"
     )
     _problem_args(pre)
-    pre.add_argument("--gamma", type=float, default=0.95, help="discount (default 0.95)")
-    pre.add_argument(
-        "--p-success", type=float, default=1.0, help="intended-move probability (default 1)"
-    )
-    pre.add_argument("--zeta", default="auto", help="constraint tolerance or 'auto' (default)")
-    pre.add_argument("--grid-size", type=int, default=10, help="M, constraint means (default 10)")
+    _mdp_args(pre)
     pre.add_argument("--solver", choices=["auto", "bfs", "vi"], default="auto")
     pre.add_argument("--out", type=Path, default=Path("runs/precompute"), help="output folder")
     pre.add_argument("--force", action="store_true", help="replace an existing output folder")
@@ -71,8 +81,8 @@ def _fit_parser(sub: argparse._SubParsersAction) -> None:
     from cbnirl.models.variants import REGISTRY
 
     fit = sub.add_parser("fit", help="fit CBN-IRL (or a variant) and write a run directory")
-    fit.add_argument("--world", required=True, help="built-in name or world JSON")
-    fit.add_argument("--demo", type=Path, help="demonstration CSV (x,y) or NPY (T x 2)")
+    _problem_args(fit, world_flag=True)
+    _mdp_args(fit)
     fit.add_argument(
         "--method", default="cbnirl", help=f"model variant: {', '.join(sorted(REGISTRY))}"
     )
@@ -91,17 +101,8 @@ def _fit_parser(sub: argparse._SubParsersAction) -> None:
         help="MAP search: cool the conditionals to temperature T during warm-up (draws are then "
         "not posterior samples)",
     )
-    fit.add_argument("--seed", type=int, default=0, help="seed of roadmap and sampler (0)")
-    fit.add_argument("--n-states", type=int, default=5000, help="roadmap states (5000)")
-    fit.add_argument("--k", type=int, default=12, help="actions per state (12)")
-    fit.add_argument("--d-max", type=float, default=2.0, help="longest roadmap edge (2)")
-    fit.add_argument("--gamma", type=float, default=0.95)
-    fit.add_argument("--p-success", type=float, default=1.0)
-    fit.add_argument("--zeta", default="auto", help="constraint tolerance or 'auto' (default)")
-    fit.add_argument("--grid-size", type=int, default=10, help="M, constraint means (10)")
     fit.add_argument("--out", type=Path, required=True, help="run directory to create")
     fit.add_argument("--force", action="store_true", help="replace an existing run directory")
-    fit.add_argument("--no-progress", action="store_true", help="hide progress bars")
     rep = sub.add_parser("report", help="rebuild report.html of a saved run")
     rep.add_argument("run_dir", type=Path)
 
