@@ -29,6 +29,7 @@ test-full: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_qstar.py
+	$(BIN)/python benchmarks/bench_gibbs.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

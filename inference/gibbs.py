@@ -6,25 +6,28 @@ from the prior (Neal's algorithm 8; with the padded model this is the exact Gibb
 an empty slot). Block 2 draws every slot's (subgoal, switches, mean index) from its exact
 conditional over all G x 2**n_switches x M options (empty slots: the prior).
 
-Speed (see ``benchmarks/bench_gibbs.py``). The z loop is sequential, so on a CPU its cost is the
-number of tiny operations per observation, not arithmetic. Hence:
+Speed (``benchmarks/bench_gibbs.py``). The z loop is sequential, so on a CPU its cost is the
+number of small operations per observation, not arithmetic; and threefry random bits cost
+about 10 ns each to draw and a tenth of a second per call site to compile. Hence:
 
 * Block 1 only needs, per slot, the *cell* ``row * G + g`` of its parameters (Block 2 redraws
-  every slot's parameters from scratch, whatever Block 1 left), and the slot counts. Both live in
-  the loop carry and are updated with one-hot arithmetic (no scatter, which is slow on CPU and
-  slower still under ``vmap``); the old z_i comes in as a scan input, the new one goes out.
+  every slot's parameters from scratch, whatever Block 1 left) and the slot counts. Both live in
+  the loop carry and are updated with one-hot arithmetic (no scatter: slow on CPU, slower still
+  under ``vmap``); the old z_i comes in as a scan input, the new one goes out.
 * The log-likelihoods are stored observation-major, ``(N, C * G)``, so observation i's K slot
   likelihoods are one small gather from one contiguous row.
-* All randomness of a sweep is drawn in bulk before the loop (Gumbel noise, fresh prior cells).
+* A sweep's randomness is one PRNG call made before the loop: one uniform per categorical draw
+  (inverse CDF, not K Gumbels) and one random word per fresh prior cell (not five).
 * Block 2 gets every slot's scores with one matmul, then samples (switch pattern, mean index)
-  from its marginal and the subgoal given it: exact, with K (P M + G) Gumbel draws instead of
-  K G P M.
+  from its marginal and the subgoal given it: exact, with a score table of K (P M + G) entries to
+  draw from instead of K G P M.
 * The log joint of the new state is assembled from the counts and scores already at hand; it
-  is the same density as :func:`log_joint` (the tests check that one against the model).
+  is the same density as :func:`log_joint` (which the tests check against the model).
 """
 
 from __future__ import annotations
 
+from functools import partial
 from typing import NamedTuple
 
 import jax
@@ -74,7 +77,7 @@ class SweepArrays(NamedTuple):
 
     by_obs: jnp.ndarray  # (N, C * G) float32: ``by_obs[i, c * G + g] = L[c, g, i]``
     table: jnp.ndarray  # (2**n_sw, M) int32 Q-table row of each (switch pattern, mean index)
-    row_cdf: jnp.ndarray  # (C,) cumulative prior probability of each row
+    row_cdf: jnp.ndarray  # (C,) cumulative prior probability of the rows (for fresh cells)
 
 
 def make_config(data: ModelData, hyper: Hyper) -> GibbsConfig:
@@ -106,6 +109,14 @@ def sweep_arrays(loglik: jnp.ndarray, table: jnp.ndarray, cfg: GibbsConfig) -> S
     by_obs = jnp.asarray(loglik, jnp.float32).reshape(n_rows * n_goals, n_obs).T
     table = jnp.asarray(table, jnp.int32)
     return SweepArrays(by_obs, table, _row_prior_cdf(table, n_rows, cfg))
+
+
+@partial(jax.jit, static_argnames=("alpha", "cfg"))
+def sampler_tables(data: ModelData, alpha: float, cfg: GibbsConfig):
+    """``(loglik_table(data, alpha), SweepArrays)`` in one compiled call (op by op, each of
+    their small operations would be compiled on its own: seconds at the start of a fit)."""
+    loglik = loglik_table(data, alpha)
+    return loglik, sweep_arrays(loglik, data.table, cfg)
 
 
 def slot_rows(latent: dict, table: jnp.ndarray) -> jnp.ndarray:
@@ -146,9 +157,8 @@ def _switch_bits(pattern: jnp.ndarray, n_switches: int) -> jnp.ndarray:
     return ((pattern[..., None] >> jnp.arange(n_switches)) & 1).astype(jnp.int32)
 
 
-def _uniform(key: jax.Array, shape: tuple) -> jnp.ndarray:
-    """Uniform on (0, 1] from one 32-bit draw each (24-bit resolution, as float32 allows)."""
-    bits = jax.random.bits(key, shape, jnp.uint32)
+def _to_uniform(bits: jnp.ndarray) -> jnp.ndarray:
+    """Uniform on (0, 1] from 32 random bits (24-bit resolution, as float32 allows)."""
     return ((bits >> 8) + 1).astype(jnp.float32) * 2.0**-24
 
 
@@ -175,18 +185,49 @@ def _row_prior_cdf(table: jnp.ndarray, n_rows: int, cfg: GibbsConfig) -> jnp.nda
     return jnp.cumsum(jnp.zeros(n_rows).at[table.ravel()].add(option.ravel()))
 
 
-def prior_cells(key: jax.Array, arrays: SweepArrays, cfg: GibbsConfig, shape: tuple):
-    """Cells ``row * G + g`` of slot parameters drawn from the prior, each of shape ``shape``.
+# Up to this many Q-table rows, a fresh row is found by comparing with every cumulative
+# probability at once (fast for the C = M + 1 rows of family "all"), beyond it by bisection.
+_COMPARE_ALL_ROWS = 64
 
-    ``g`` is ``bits mod G`` (bias below ``G / 2**32``), the row an inverse-CDF draw.
+
+def prior_cells(bits: jnp.ndarray, arrays: SweepArrays, cfg: GibbsConfig) -> jnp.ndarray:
+    """Cells ``row * G + g`` of slot parameters drawn from the prior, one per 32 random bits.
+
+    ``g`` is the residue of the bits mod G and the row an inverse-CDF draw from the quotient
+    (so both biases are below ``G / 2**32``): one random word per fresh parameter set, where
+    sampling g, switches and m separately took five.
     """
-    kg, kr = jax.random.split(key)
-    g = (jax.random.bits(kg, shape, jnp.uint32) % cfg.num_goals).astype(jnp.int32)
+    g = (bits % cfg.num_goals).astype(jnp.int32)
     if not cfg.num_switches:
         return g
-    u = _uniform(kr, shape) * arrays.row_cdf[-1]
-    row = jnp.searchsorted(arrays.row_cdf, u, side="left").astype(jnp.int32)
+    span = (2**32 - 1) // cfg.num_goals + 1  # number of distinct quotients
+    u = ((bits // cfg.num_goals).astype(jnp.float32) + 0.5) * (1.0 / span)
+    target = u * arrays.row_cdf[-1]
+    if arrays.row_cdf.shape[0] <= _COMPARE_ALL_ROWS:
+        row = jnp.sum(arrays.row_cdf < target[..., None], axis=-1, dtype=jnp.int32)
+    else:  # many rows (family "subsets"): binary search
+        row = jnp.searchsorted(arrays.row_cdf, target, side="left").astype(jnp.int32)
     return jnp.minimum(row, arrays.row_cdf.shape[0] - 1) * cfg.num_goals + g
+
+
+class SweepDraws(NamedTuple):
+    """Every random number of one sweep, from one call of the PRNG (each call costs time to run
+    and, more so, to compile)."""
+
+    z: jnp.ndarray  # (N,) uniforms of the z_i draws
+    fresh: jnp.ndarray  # (N, K) random bits of the prior cells offered to z_i
+    theta: jnp.ndarray  # (2, K) uniforms of each slot's (pattern, m) and g draws
+
+
+def sweep_draws(key: jax.Array, cfg: GibbsConfig) -> SweepDraws:
+    """The random numbers of one sweep."""
+    n, k = cfg.num_obs, cfg.num_slots
+    bits = jax.random.bits(key, (n * k + n + 2 * k,), jnp.uint32)
+    return SweepDraws(
+        _to_uniform(bits[:n]),
+        bits[n : n + n * k].reshape(n, k),
+        _to_uniform(bits[n + n * k :]).reshape(2, k),
+    )
 
 
 def crp_log_weights(counts: jnp.ndarray, cfg: GibbsConfig) -> jnp.ndarray:
@@ -198,7 +239,9 @@ def crp_log_weights(counts: jnp.ndarray, cfg: GibbsConfig) -> jnp.ndarray:
     k = cfg.num_slots
     occupied = counts > 0
     n_blocks = occupied.sum(-1, keepdims=True)
-    new = jnp.log(cfg.eta + n_blocks * cfg.discount) - jnp.log(jnp.maximum(k - n_blocks, 1))
+    # the new-block weight for every J, then looked up: one operation fewer per z_i than logs
+    j = jnp.arange(k + 1)
+    new = (jnp.log(cfg.eta + j * cfg.discount) - jnp.log(jnp.maximum(k - j, 1)))[n_blocks]
     old = jnp.log(jnp.maximum(counts - cfg.discount, 1e-30))
     return jnp.where(occupied, old, new)
 
@@ -255,13 +298,10 @@ class _Visit(NamedTuple):
     lik: jnp.ndarray  # (C * G,) its log-likelihood under every cell
 
 
-def _block_z(z, cells, arrays: SweepArrays, cfg: GibbsConfig, key, inv_t):
+def _block_z(z, cells, arrays: SweepArrays, cfg: GibbsConfig, draws: SweepDraws, inv_t):
     """Block 1: every z_i in turn. Returns the new z and the final slot counts."""
-    n, k = cfg.num_obs, cfg.num_slots
-    k_u, k_fresh = jax.random.split(key)
-    visits = _Visit(
-        z, prior_cells(k_fresh, arrays, cfg, (n, k)), _uniform(k_u, (n,)), arrays.by_obs
-    )
+    k = cfg.num_slots
+    visits = _Visit(z, prior_cells(draws.fresh, arrays, cfg), draws.z, arrays.by_obs)
     slots = jnp.arange(k, dtype=jnp.int32)
     counts = jnp.sum(z[:, None] == slots, axis=0, dtype=jnp.int32)
 
@@ -277,7 +317,7 @@ def _block_z(z, cells, arrays: SweepArrays, cfg: GibbsConfig, key, inv_t):
     return z, counts
 
 
-def _block_theta(z, arrays: SweepArrays, cfg: GibbsConfig, key, inv_t):
+def _block_theta(z, arrays: SweepArrays, cfg: GibbsConfig, u: jnp.ndarray, inv_t):
     """Block 2: every slot's (g, pattern, m) from its exact conditional.
 
     Two exact stages: (pattern, m) from its marginal ``logsumexp_g``, then g given its row. The
@@ -288,16 +328,15 @@ def _block_theta(z, arrays: SweepArrays, cfg: GibbsConfig, key, inv_t):
     n_pat, n_grid = arrays.table.shape
     scores = slot_scores(z, arrays.by_obs, cfg).reshape(k, -1, n_goals)  # (K, C, G)
     tempered = scores * inv_t
-    k_opt, k_goal = jax.random.split(key)
     option = jax.nn.logsumexp(tempered, axis=-1)[:, arrays.table]  # (K, P, M)
     if cfg.num_switches:
         option = option + (_log_switch_prior(cfg) * inv_t)[:, None]
     option = option.reshape(k, n_pat * n_grid)
-    pick = _sample_logits(option, _uniform(k_opt, (k,)))
+    pick = _sample_logits(option, u[0])
     pattern, m = pick // n_grid, pick % n_grid
     rows = arrays.table[pattern, m]
     by_goal = jnp.take_along_axis(tempered, rows[:, None, None], axis=1)[:, 0]  # (K, G)
-    g = _sample_logits(by_goal, _uniform(k_goal, (k,)))
+    g = _sample_logits(by_goal, u[1])
     out = {"z": z, "g": g.astype(jnp.int32)}
     if cfg.num_switches:
         out["c"] = _switch_bits(pattern, cfg.num_switches)
@@ -337,11 +376,12 @@ def step(
     state: GibbsState, arrays: SweepArrays, cfg: GibbsConfig, anneal: Anneal | None = None
 ) -> GibbsState:
     """One sweep: Block 1 (every z_i) then Block 2 (every slot's parameters)."""
-    key, k1, k2 = jax.random.split(state.rng_key, 3)
+    key, sub = jax.random.split(state.rng_key)
+    draws = sweep_draws(sub, cfg)
     inv_t = _inverse_temperature(state.iteration, anneal)
     cells = _cells(state.latent, arrays.table, cfg)
-    z, counts = _block_z(state.latent["z"], cells, arrays, cfg, k1, inv_t)
-    latent, rows, scores = _block_theta(z, arrays, cfg, k2, inv_t)
+    z, counts = _block_z(state.latent["z"], cells, arrays, cfg, draws, inv_t)
+    latent, rows, scores = _block_theta(z, arrays, cfg, draws.theta, inv_t)
     return GibbsState(
         latent=latent,
         log_joint=_log_joint_from_parts(latent, counts, rows, scores, cfg),

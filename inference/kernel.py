@@ -7,6 +7,7 @@ from functools import partial
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from numpyro import handlers
 from numpyro.infer.mcmc import MCMCKernel
 
@@ -14,14 +15,33 @@ from cbnirl.inference.gibbs import (
     Anneal,
     GibbsState,
     init_state,
-    loglik_table,
     make_config,
+    sampler_tables,
     step,
-    sweep_arrays,
 )
 from cbnirl.models.model import Hyper, ModelData
 
 LATENT_SITES = ("z", "g", "c", "m")
+
+
+def _prior_latent(model, key: jax.Array, data: ModelData, hyper: Hyper) -> dict:
+    trace = handlers.trace(handlers.seed(model, key)).get_trace(data, hyper)
+    return {k: trace[k]["value"] for k in LATENT_SITES if k in trace}
+
+
+# Compiled once per process and problem size (module level: repeated fits reuse it), and called
+# once per chain: run eagerly, the model's prior draw retraces its scan for every chain (about
+# 0.6 s each); vmapped over the chains it takes twice as long to compile as one chain does.
+@partial(jax.jit, static_argnames=("model", "hyper", "cfg"))
+def _prior_state(key, data: ModelData, loglik, model, hyper: Hyper, cfg) -> GibbsState:
+    k_init, k_run = jax.random.split(key)
+    latent = _prior_latent(model, k_init, data, hyper)
+    return init_state(latent, loglik, data.table, cfg, k_run)
+
+
+@partial(jax.jit, static_argnames=("cfg",))
+def _given_state(key, latent: dict, loglik, table, cfg) -> GibbsState:
+    return init_state(latent, loglik, table, cfg, jax.random.split(key)[1])
 
 
 class BlockedGibbs(MCMCKernel):
@@ -62,31 +82,24 @@ class BlockedGibbs(MCMCKernel):
     def _setup(self, model_args, model_kwargs):
         data, hyper = self._bind(model_args, model_kwargs)
         cfg = make_config(data, hyper)
-        loglik = loglik_table(data, hyper.alpha)
-        table = jnp.asarray(data.table)
-        self._cache = (cfg, loglik, table, sweep_arrays(loglik, table, cfg))
+        loglik, arrays = sampler_tables(data, hyper.alpha, cfg)
+        self._cache = (cfg, loglik, arrays.table, arrays)
         return data, hyper
-
-    def _prior_latent(self, key: jax.Array, data: ModelData, hyper: Hyper) -> dict:
-        trace = handlers.trace(handlers.seed(self.model, key)).get_trace(data, hyper)
-        return {k: trace[k]["value"] for k in LATENT_SITES if k in trace}
 
     def init(self, rng_key, num_warmup, init_params, model_args, model_kwargs) -> GibbsState:
         data, hyper = self._setup(model_args, model_kwargs)
         cfg, loglik, table, _ = self._cache
-        keys = rng_key if jnp.ndim(rng_key) == 2 else rng_key[None]
+        batched = jnp.ndim(rng_key) == 2
+        keys = rng_key if batched else rng_key[None]
         states = []
         for j, key in enumerate(keys):
-            k_init, k_run = jax.random.split(key)
             if init_params is None:
-                latent = self._prior_latent(k_init, data, hyper)
+                states.append(_prior_state(key, data, loglik, self.model, hyper, cfg))
             else:
-                latent = jax.tree.map(
-                    lambda x, j=j: x[j] if jnp.ndim(rng_key) == 2 else x, init_params
-                )
-            states.append(init_state(latent, loglik, table, cfg, k_run))
-        if jnp.ndim(rng_key) == 2:
-            return jax.tree.map(lambda *xs: jnp.stack(xs), *states)
+                latent = jax.tree.map(lambda x, j=j: x[j] if batched else x, init_params)
+                states.append(_given_state(key, latent, loglik, table, cfg))
+        if batched:  # stacked on the host: jnp.stack would compile once per leaf shape
+            return jax.tree.map(lambda *xs: jnp.asarray(np.stack(xs)), *states)
         return states[0]
 
     def sample(self, state: GibbsState, model_args, model_kwargs) -> GibbsState:

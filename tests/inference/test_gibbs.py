@@ -213,3 +213,38 @@ def test_sampler_matches_exact_posterior(family: str) -> None:
     # Measured: ~0.007 for the correct kernel, 0.037 when CRP counts include z_i itself.
     assert _tv(p_part, q_part) < 0.02
     assert _tv(p_obs0, q_obs0) < 0.02
+
+
+@pytest.mark.parametrize("family", sorted(FAMILIES))
+def test_block_theta_draws_follow_its_conditional(family: str) -> None:
+    """Block 2 draws (pattern, m) from its marginal, then g: the pair is the exact joint."""
+    from cbnirl.inference.gibbs import _block_theta, sweep_arrays
+
+    fam, discount = FAMILIES[family]
+    data, hyper, rng = _problem(8, fam, 5, 3, 2, discount, num_slots=3)
+    cfg = make_config(data, hyper)
+    loglik = loglik_table(data, hyper.alpha)
+    arrays = sweep_arrays(loglik, data.table, cfg)
+    z = jnp.asarray([0, 0, 1, 0, 1], jnp.int32)
+    exact = np.asarray(theta_logits(z, loglik, data.table, cfg))  # (K, G, P, M)
+    exact = np.exp(
+        exact - np.logaddexp.reduce(exact.reshape(cfg.num_slots, -1), axis=1)[:, None, None, None]
+    )
+    n = 200_000
+    u = jax.random.uniform(jax.random.PRNGKey(3), (n, 2, cfg.num_slots))
+    draw = jax.vmap(lambda uu: _block_theta(z, arrays, cfg, uu, 1.0)[0])(u)
+    pattern = (
+        (np.asarray(draw["c"]) * 2 ** np.arange(cfg.num_switches)).sum(-1)
+        if (cfg.num_switches)
+        else np.zeros((n, cfg.num_slots), int)
+    )
+    m = np.asarray(draw["m"]) if cfg.num_switches else np.zeros((n, cfg.num_slots), int)
+    g = np.asarray(draw["g"])
+    for k in range(cfg.num_slots):
+        freq = np.zeros_like(exact[k])
+        np.add.at(freq, (g[:, k], pattern[:, k], m[:, k]), 1.0 / n)
+        if not cfg.num_switches:
+            freq, want = freq[:, :1, :1], exact[k][:, :1, :1] / exact[k][:, :1, :1].sum()
+        else:
+            want = exact[k]
+        assert 0.5 * np.abs(freq - want).sum() < 0.01
