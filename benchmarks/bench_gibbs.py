@@ -130,11 +130,12 @@ def _fit_child(kernel: str, n_states: int, seed: int) -> dict:
     if kernel == "reference":
         fit_module.BlockedGibbs = ReferenceBlockedGibbs  # fit() itself, with the old kernel
     t0 = time.perf_counter()
-    problem = prepare(
+    prep = prepare(
         semicircle(),
         config=ProblemConfig(roadmap=RoadmapConfig(n_states=n_states, seed=seed)),
         progress=False,
-    ).problem
+    )
+    problem = prep.problem
     t1 = time.perf_counter()
     qt = precompute_qtables(problem, progress=False)
     t2 = time.perf_counter()
@@ -144,6 +145,7 @@ def _fit_child(kernel: str, n_states: int, seed: int) -> dict:
     spent = {}
     for event, seconds in compile_log:
         spent[event] = spent.get(event, 0.0) + seconds
+    report_seconds = _report_seconds(prep, qt, res)
     t4 = time.perf_counter()
     again = fit(problem, qt, FitConfig(), progress=False)
     t5 = time.perf_counter()
@@ -160,12 +162,43 @@ def _fit_child(kernel: str, n_states: int, seed: int) -> dict:
         "fit_trace_lower_seconds": spent.get("jaxpr_trace_duration", 0.0)
         + spent.get("jaxpr_to_mlir_module_duration", 0.0),
         "qstar_plus_fit_seconds": t3 - t1,
+        "report_seconds": report_seconds,
+        "qstar_fit_report_seconds": t3 - t1 + report_seconds,
         "second_fit_seconds": t5 - t4,
         "second_fit_mcmc_seconds": again.seconds,
         "mode": [list(p) for p in mode.partitions],
         "mode_count_probability": mode.count_probability,
         "mean_log_joint": float(res.log_joint.mean()),
     }
+
+
+def _report_seconds(prep, qt, res) -> float:
+    """Writing the run directory with its report (what ``cbnirl fit`` does after sampling)."""
+    import tempfile
+
+    from cbnirl.analysis.report import write_report
+    from cbnirl.analysis.run import Run, save_run
+
+    run = Run(
+        prep.world,
+        prep.problem,
+        prep.demo.path,
+        prep.demo.visited,
+        qt.layout,
+        qt.masks,
+        res,
+        {
+            "world": prep.world.to_dict(),
+            "problem": prep.config.to_dict(),
+            "fit": res.config.to_dict(),
+        },
+        {},
+        {"sampling": res.seconds},
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        save_run(run, Path(tmp) / "run", report=write_report)
+        return time.perf_counter() - t0
 
 
 def _whole_fit(kernel: str, n_states: int, seed: int) -> dict:
@@ -200,6 +233,8 @@ FIT_PARTS = (
     ("  of which tracing + lowering", "fit_trace_lower_seconds"),
     ("  summaries (derived, mode)", "fit_summaries_seconds"),
     ("Q* + fit", "qstar_plus_fit_seconds"),
+    ("run directory + report", "report_seconds"),
+    ("Q* + fit + report (the issue's whole fit)", "qstar_fit_report_seconds"),
     ("whole process", "process_seconds"),
     ("second fit, same process", "second_fit_seconds"),
 )
