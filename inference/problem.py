@@ -193,6 +193,11 @@ def make_problem(
 
     Returns the problem and facts about its constraint bands (``zeta_scale``, ``bands_linked``).
     """
+    if len(demo.states) == 0:
+        raise ModelInputError(
+            "demo: the demonstration projects onto a single roadmap state, so it has no "
+            "observations (state-action pairs); give a longer demonstration"
+        )
     along, at_reference = _demo_features(world, roadmap, demo, cfg)
     obs_features = roadmap.features[demo.visited]
     cand = _candidates(roadmap.feature_names, along, cfg)

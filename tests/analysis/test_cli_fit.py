@@ -80,6 +80,16 @@ def test_existing_run_dir_is_refused(run_dir: Path, capsys) -> None:
     assert sorted(p.name for p in run_dir.iterdir()) == before
 
 
+def test_demo_without_observations_exit_2(tmp_path: Path, capsys) -> None:
+    demo = tmp_path / "tiny.csv"
+    demo.write_text("x,y\n8,15\n8.01,15.01\n")
+    out = tmp_path / "run"
+    args = ["fit", "--world", "semicircle", "--demo", str(demo), "--n-states", "2500"]
+    assert main([*args, "--no-progress", "--out", str(out)]) == 2
+    assert "no observations" in capsys.readouterr().err
+    assert not out.exists()
+
+
 @pytest.mark.parametrize("damage", ["missing", "corrupt", "foreign"])
 def test_report_of_a_bad_run_dir_exit_2(damage: str, tmp_path: Path, capsys) -> None:
     run = tmp_path / "run"
