@@ -85,8 +85,9 @@ def model_inputs(problem: Problem, qtables: QTables, cfg: FitConfig) -> tuple[Mo
     layout = qtables.layout or constraint_layout(
         len(problem.candidate_features), len(problem.feature_grid), "all"
     )
-    want = "none" if layout.n_switches == 0 and variant.family != "none" else variant.family
-    if layout.family != variant.family and want != layout.family:
+    # BN-IRL reads row 0 ("no constraint") of any tables; tables without switches serve anyone.
+    compatible = variant.family in (layout.family, "none") or layout.n_switches == 0
+    if not compatible:
         raise ModelInputError(
             f"method: variant {variant.name!r} needs Q tables of family {variant.family!r}, "
             f"these are {layout.family!r}"
