@@ -6,6 +6,7 @@ roadmap, projection, candidate constraint features and the feature-mean grid F.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import asdict, dataclass, field
 from typing import NamedTuple
@@ -239,7 +240,7 @@ def prepare(
 ) -> Prepared:
     """Build roadmap, projection and problem; the world's own expert is used if no demo is given."""
     cfg = config or ProblemConfig()
-    cfg = ProblemConfig(**{**_shallow(cfg), "roadmap": resolve_config(world, cfg.roadmap)})
+    cfg = dataclasses.replace(cfg, roadmap=resolve_config(world, cfg.roadmap))
     seconds = {}
     t0 = time.perf_counter()
     roadmap = build_roadmap(world, cfg.roadmap, progress=progress)
@@ -250,7 +251,3 @@ def prepare(
     seconds["projection"] = time.perf_counter() - t0
     problem, bands = make_problem(world, roadmap, demo, cfg)
     return Prepared(world, roadmap, demo, problem, cfg, seconds, bands)
-
-
-def _shallow(cfg: ProblemConfig) -> dict:
-    return {name: getattr(cfg, name) for name in cfg.__dataclass_fields__}

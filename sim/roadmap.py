@@ -11,7 +11,7 @@ component holds the goal and ``n_states`` states; states outside it are dropped.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -98,7 +98,7 @@ def resolve_config(world: World, config: RoadmapConfig) -> RoadmapConfig:
     else:
         sigma = 0.25 * extent if sigma is None else sigma
         uniform = 0.3 if uniform is None else uniform
-    cfg = RoadmapConfig(**{**asdict(config), "sigma": sigma, "uniform_fraction": uniform})
+    cfg = replace(config, sigma=sigma, uniform_fraction=uniform)
     _validate(cfg)
     return cfg
 
