@@ -12,7 +12,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from cbnirl.analysis.errors import RunError
+from cbnirl.analysis.cli_predict import PredictUsageError, add_predict_parser, cmd_predict
+from cbnirl.analysis.errors import RunError, SweepError
 from cbnirl.models.errors import ModelInputError
 from cbnirl.sim.errors import InputError
 
@@ -117,6 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
     _world_parser(sub)
     _precompute_parser(sub)
     _fit_parser(sub)
+    add_predict_parser(sub)
     return parser
 
 
@@ -284,6 +286,7 @@ COMMANDS = {
     ("precompute", None): _cmd_precompute,
     ("fit", None): _cmd_fit,
     ("report", None): _cmd_report,
+    ("predict", None): cmd_predict,
 }
 
 
@@ -293,7 +296,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = COMMANDS[(args.cmd, getattr(args, "world_cmd", None))]
     try:
         return command(args)
-    except (InputError, ModelInputError, CliError, RunError) as exc:
+    except (InputError, ModelInputError, CliError, RunError, PredictUsageError, SweepError) as exc:
         print(f"cbnirl: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
     except FileExistsError as exc:

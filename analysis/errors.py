@@ -5,3 +5,7 @@ from __future__ import annotations
 
 class RunError(ValueError):
     """A run directory that is missing, incomplete, corrupt or not a cbnirl run."""
+
+
+class SweepError(ValueError):
+    """A sweep that cannot run as asked: bad tasks, executor options or existing results."""

@@ -65,3 +65,27 @@ def world_figure(
     ax.legend(loc="upper right", fontsize=8, markerscale=2)
     fig.tight_layout()
     return fig
+
+
+def draw_trajectory(
+    ax: plt.Axes, points: np.ndarray, subgoals: np.ndarray | None, label: str, color: str
+) -> None:
+    """A predicted trajectory and, optionally, the states its subgoals were mapped to."""
+    ax.plot(*np.asarray(points).T, "-o", color=color, lw=1.6, ms=2.5, zorder=5, label=label)
+    if subgoals is not None and len(subgoals):
+        ax.plot(*np.asarray(subgoals).T, "D", color=color, mec="black", ms=8, zorder=7)
+
+
+def prediction_figure(
+    world: World, points: np.ndarray, subgoals: np.ndarray, reference: np.ndarray | None, title
+) -> plt.Figure:
+    """One panel: the new world, its reference path and the predicted trajectory."""
+    fig, ax = plt.subplots(figsize=(7, 7))
+    draw_world(ax, world)
+    if reference is not None:
+        ax.plot(*reference.T, color="tab:blue", lw=3, alpha=0.4, zorder=3, label="reference")
+    draw_trajectory(ax, points, subgoals, "prediction (subgoals: diamonds)", "tab:red")
+    ax.set_title(title)
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    return fig

@@ -46,6 +46,9 @@ class RoadmapConfig:
     max_growth : give up once the roadmap holds ``max_growth x max(n_states, area / d_max**2)``
         states without connecting start and goal (area / d_max**2 is about the fewest states
         that can cover the world with edges of at most d_max).
+    confine : keep samples between a passage's walls (default: True for passages, which the
+        paper's passages are "encompassed by"; a walls world has no inside). Without it a roadmap
+        also covers the outside of the passage, and a policy may walk around the walls.
     seed : random seed; the same seed gives the same roadmap.
     """
 
@@ -60,6 +63,7 @@ class RoadmapConfig:
     batch: int = 256
     max_rounds: int = 300
     max_growth: float = 3.0
+    confine: bool | None = None
     seed: int = 0
 
     def to_dict(self) -> dict:
@@ -86,19 +90,26 @@ def guidance_path(world: World) -> np.ndarray:
     return world.guidance
 
 
-def resolve_config(world: World, config: RoadmapConfig) -> RoadmapConfig:
-    """Fill per-world defaults: walls worlds spread wide, passages stay near their corridor."""
+def resolve_config(
+    world: World, config: RoadmapConfig, guide: np.ndarray | None = None
+) -> RoadmapConfig:
+    """Fill per-world defaults: walls worlds spread wide, passages stay near their corridor.
+
+    ``guide`` is the world's guidance path when the caller has it already (it costs a march
+    along a passage).
+    """
     extent = float(np.min(world.bounds[2:] - world.bounds[:2]))
     sigma, uniform = config.sigma, config.uniform_fraction
     if world.kind == "passage":
-        ref = guidance_path(world)
-        width = float(np.median(world.wall_distances(ref).sum(axis=1)))
-        sigma = 0.75 * width if sigma is None else sigma
+        if sigma is None:
+            ref = guidance_path(world) if guide is None else guide
+            sigma = 0.75 * float(np.median(world.wall_distances(ref).sum(axis=1)))
         uniform = 0.1 if uniform is None else uniform
     else:
         sigma = 0.25 * extent if sigma is None else sigma
         uniform = 0.3 if uniform is None else uniform
-    cfg = replace(config, sigma=sigma, uniform_fraction=uniform)
+    confine = (world.kind == "passage") if config.confine is None else bool(config.confine)
+    cfg = replace(config, sigma=sigma, uniform_fraction=uniform, confine=confine)
     _validate(cfg)
     return cfg
 
@@ -137,9 +148,10 @@ def _along(path: np.ndarray, u: np.ndarray) -> np.ndarray:
 class _Sampler:
     """Draws states from the roadmap's sampling mixture."""
 
-    def __init__(self, world: World, cfg: RoadmapConfig, rng: np.random.Generator) -> None:
-        self.world, self.cfg, self.rng = world, cfg, rng
-        self.guide = guidance_path(world)
+    def __init__(
+        self, world: World, cfg: RoadmapConfig, rng: np.random.Generator, guide: np.ndarray
+    ) -> None:
+        self.world, self.cfg, self.rng, self.guide = world, cfg, rng, guide
         seg = world.segments
         self.wall_a = seg[:, 0]
         self.wall_ab = seg[:, 1] - seg[:, 0]
@@ -160,7 +172,11 @@ class _Sampler:
             j = rng.choice(len(self.wall_p), size=int(bnd.sum()), p=self.wall_p)
             on_wall = self.wall_a[j] + rng.random((len(j), 1)) * self.wall_ab[j]
             pts[bnd] = on_wall + rng.normal(0.0, cfg.boundary_sigma, (len(j), 2))
-            out = np.vstack([out, pts[self.world.in_bounds(pts)]])
+            ok = self.world.in_bounds(pts)
+            if cfg.confine:
+                # Boundary (in-wall) samples sit on the outline, so they are kept as well.
+                ok &= self.world.inside_passage(pts) | self.world.in_collision(pts)
+            out = np.vstack([out, pts[ok]])
         return out[:n]
 
     def keep(self, pts: np.ndarray) -> np.ndarray:
@@ -273,6 +289,29 @@ def _rrt_steps(
     return _novel(states, new[ok], cfg.d_max)
 
 
+def _initial_pool(sampler: _Sampler, n: int) -> np.ndarray:
+    """``n`` kept samples. Topping up after the collision filter matters where most samples lie
+    near walls (a passage): otherwise RRT rounds, each a full neighbour search, fill the gap."""
+    pool = np.empty((0, 2))
+    while len(pool) < n:
+        more = sampler.draw(n - len(pool))
+        pool = np.vstack([pool, more[sampler.keep(more)]])
+    return pool[:n]
+
+
+def _fresh(states: np.ndarray, sampler: _Sampler, n: int) -> np.ndarray:
+    """``n`` kept samples, each farther than the near-twin radius from every other state."""
+    new = np.empty((0, 2))
+    for _ in range(20):  # dense roadmaps reject many draws as near-twins; bounded all the same
+        more = _novel(
+            np.vstack([states, new]), _initial_pool(sampler, n - len(new)), sampler.cfg.d_max
+        )
+        new = np.vstack([new, more])
+        if len(new) >= n:
+            break
+    return new
+
+
 def build_roadmap(
     world: World, config: RoadmapConfig | None = None, progress: bool = True
 ) -> Roadmap:
@@ -284,11 +323,11 @@ def build_roadmap(
         If start and goal are still apart after ``max_rounds`` growth rounds or
         ``max_growth x n_states`` states.
     """
-    cfg = resolve_config(world, config or RoadmapConfig())
+    guide = guidance_path(world)
+    cfg = resolve_config(world, config or RoadmapConfig(), guide)
     rng = np.random.default_rng(cfg.seed)
-    sampler = _Sampler(world, cfg, rng)
-    pool = sampler.draw(int(0.85 * cfg.n_states))
-    states = np.vstack([world.start, world.goal, pool[sampler.keep(pool)]])
+    sampler = _Sampler(world, cfg, rng, guide)
+    states = np.vstack([world.start, world.goal, _initial_pool(sampler, int(0.85 * cfg.n_states))])
     area = float(np.prod(world.bounds[2:] - world.bounds[:2]))
     budget = cfg.max_growth * max(cfg.n_states, area / cfg.d_max**2)
     bar = tqdm(total=cfg.n_states, desc="roadmap", unit="state", disable=not progress, leave=False)
@@ -307,11 +346,17 @@ def build_roadmap(
                 break
             grow = [_connect_steps(states, labels, labels[0], world, cfg.d_max)]
             missing = cfg.n_states - int(main.sum())
-            if missing > 0 or not main[1]:
-                # Near the target, smaller batches keep the overshoot small.
+            if not main[1]:
                 n = max(cfg.batch, len(states) // 10)
-                n = n if not main[1] else min(cfg.batch, max(missing, 8))
                 grow.append(_rrt_steps(states, main, sampler, cfg, n))
+            elif missing > 0:
+                # Connected but short: fresh samples from the same mixture land in the dense
+                # main component; one round instead of many small RRT rounds, each of which
+                # redoes the neighbour search over every state.
+                # Scaled by the share of states outside the main component (in-wall boundary
+                # states mostly), which fresh samples bring along in the same proportion.
+                share = len(states) / max(int(main.sum()), 1)
+                grow.append(_fresh(states, sampler, int(1.02 * missing * share) + 8))
             states = np.vstack([states, *grow])
     finally:
         bar.close()

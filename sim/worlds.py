@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from matplotlib.path import Path as MplPath
 
 from cbnirl.sim.errors import WorldError
 from cbnirl.sim.geometry import SegmentIndex, nearest_on_segments, polyline_segments
@@ -83,6 +84,18 @@ class World:
         p = np.atleast_2d(points)
         lo, hi = self.bounds[:2], self.bounds[2:]
         return np.all((p >= lo) & (p <= hi), axis=1)
+
+    def inside_passage(self, points: np.ndarray) -> np.ndarray:
+        """Whether each point lies between a passage's walls (in the polygon they close), ``(n,)``.
+
+        A ``walls`` world has no inside: all True.
+        """
+        p = np.atleast_2d(points)
+        if self.kind != "passage":
+            return np.ones(len(p), dtype=bool)
+        left, right = self.walls
+        outline = MplPath(np.vstack([left, right[::-1]]), closed=False)
+        return outline.contains_points(p)
 
     def blocked(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
         """Whether each straight move ``p0[i] -> p1[i]`` touches a wall's centre line, ``(n,)``."""

@@ -92,7 +92,9 @@ def test_recovers_known_subgoals_and_constraint(seed: int) -> None:
     The posterior mode is that pair: the middle subgoal with a constraint about the centre,
     then the goal with none."""
     world = sinusoid(2.0, 1.5, 0.5)
-    rcfg = resolve_config(world, RoadmapConfig(n_states=3000, seed=3))
+    # Unconfined: with states outside the passage the unconstrained second leg differs more
+    # from the centred first one, which is what this test is about.
+    rcfg = resolve_config(world, RoadmapConfig(n_states=3000, seed=3, confine=False))
     rm = build_roadmap(world, rcfg, progress=False)
     band = np.abs(rm.features[:, rm.feature_names.index("wall_ratio")] - 0.5) <= 0.2
     target = np.array([30.0, 30.0 + 5.0 * np.sin(1.5 * np.pi / 2 + 0.5)])

@@ -1,0 +1,109 @@
+"""Prediction as a job: a saved run and a new world in, a trajectory and its metrics out."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cbnirl.analysis.io import atomic_write_json, atomic_write_text
+from cbnirl.analysis.metrics import dtw
+from cbnirl.analysis.provenance import provenance
+from cbnirl.analysis.run import Run
+from cbnirl.inference.predict import PredictConfig, Prediction, legs_to_dicts, predict
+from cbnirl.inference.task import LearnedTask, task_from_mode, task_to_dict
+from cbnirl.sim.demos import reference_path
+from cbnirl.sim.roadmap import RoadmapConfig
+from cbnirl.sim.worlds import World
+
+
+def run_task(run: Run) -> LearnedTask:
+    """The learned task of a run: its posterior mode, partitions ordered along the demo."""
+    return task_from_mode(run.problem, run.layout, run.result.mode)
+
+
+def predict_config(run: Run, seed: int = 0, **overrides: Any) -> PredictConfig:
+    """Prediction settings of a run: its roadmap settings, with the per-world ones re-derived
+    for the new world (``sigma``, ``uniform_fraction``) and the roadmap seeded by ``seed``."""
+    rm = dict(run.config["problem"]["roadmap"])
+    rm.update(sigma=None, uniform_fraction=None, seed=seed)
+    rm.update(
+        {
+            k[len("roadmap_") :]: overrides.pop(k)
+            for k in list(overrides)
+            if k.startswith("roadmap_")
+        }
+    )
+    return PredictConfig(seed=seed, roadmap=RoadmapConfig(**rm), **overrides)
+
+
+def prediction_metrics(world: World, pred: Prediction, n_subgoals: int) -> dict[str, Any]:
+    """Steps, success, collisions and DTW to the world's reference path (where it has one)."""
+    ref = reference_path(world)
+    out: dict[str, Any] = {
+        "steps": int(len(pred.visited) - 1),
+        "reached_goal": pred.reached_goal,
+        "collisions": pred.collisions,
+        "n_subgoals": n_subgoals,
+        "relaxed_legs": sum(1 for leg in legs_to_dicts(pred) if leg["relaxed"]),
+        "dropped_constraints": sum(1 for leg in legs_to_dicts(pred) if leg["dropped_constraint"]),
+        "dtw": None,
+        "dtw_per_point": None,
+    }
+    if ref is not None:
+        d = dtw(pred.positions, ref)
+        out.update(dtw=d.total, dtw_per_point=d.per_point, dtw_reference_points=d.n_reference)
+    return out
+
+
+def predict_run(
+    run: Run, world: World, cfg: PredictConfig, progress: bool = False
+) -> tuple[Prediction, dict[str, Any]]:
+    """Replay a run's task in ``world``; the prediction and its metrics."""
+    task = run_task(run)
+    pred = predict(task, world, cfg, progress=progress)
+    return pred, prediction_metrics(world, pred, len(task.partitions))
+
+
+def trajectory_csv(points: np.ndarray) -> str:
+    """CSV text with the header ``x,y``, one row per visited state."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(["x", "y"])
+    writer.writerows([[repr(float(x)), repr(float(y))] for x, y in points])
+    return buf.getvalue()
+
+
+def write_prediction(
+    out: str | Path, run_dir: str | Path, world: World, pred: Prediction, metrics: dict, cfg
+) -> tuple[Path, Path]:
+    """Write the trajectory CSV and, beside it, a JSON record (metrics, legs, config, seed,
+    versions, commit); both atomically."""
+    out = Path(out)
+    record_path = out.with_suffix(".json")
+    config = {
+        "run": str(run_dir),
+        "world": world.to_dict(),
+        "predict": dataclasses.asdict(cfg),
+    }
+    atomic_write_text(out, trajectory_csv(pred.positions))
+    atomic_write_json(
+        record_path,
+        {
+            "metrics": metrics,
+            "legs": legs_to_dicts(pred),
+            "seconds": pred.seconds,
+            "config": config,
+            "provenance": provenance(config, cfg.seed),
+        },
+    )
+    return out, record_path
+
+
+def task_record(run: Run) -> dict[str, Any]:
+    """The run's learned task as JSON."""
+    return task_to_dict(run_task(run))

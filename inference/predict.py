@@ -1,0 +1,305 @@
+"""Replaying a learned task in a new world (DESIGN.md, "Prediction in a new world").
+
+For each partition in turn: map its subgoal to the reachable roadmap state whose features are
+nearest the learned subgoal's, inside the partition's constraint band; solve Q* for that
+(subgoal, band) on the new roadmap; follow the greedy action until the subgoal is reached; then
+switch to the next partition. Moves only follow roadmap edges, which never cross a wall, and
+states inside walls are excluded, so the path never passes through an obstacle.
+
+Two departures from a bare greedy rollout, both recorded per leg in the result:
+
+- *Band relaxation.* If no in-band state is reachable from where the leg starts (a band broken
+  up by a sparse roadmap or a differently shaped world), zeta is widened step by step
+  (``relax``); if even the widest band fails, the constraint is dropped for that leg.
+- *Centred planning.* A hop-optimal path in a band hugs its inner edge, as far from the learned
+  mean as the constraint allows. Every path inside a narrower band around the same mean also
+  satisfies the constraint, so the leg is planned in the narrowest band of ``tighten`` that still
+  links its start to the subgoal, and ties between optimal actions go to the successor nearest
+  the constraint mean (unconstrained legs: nearest the subgoal).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse import csgraph
+
+from cbnirl.inference.task import LearnedPartition, LearnedTask
+from cbnirl.models.errors import ModelInputError
+from cbnirl.models.value_iteration import bfs_values, q_values, value_iteration
+from cbnirl.sim.errors import InputError
+from cbnirl.sim.features import feature_names
+from cbnirl.sim.roadmap import Roadmap, RoadmapConfig, build_roadmap
+from cbnirl.sim.worlds import World
+
+
+@dataclass(frozen=True)
+class PredictConfig:
+    """Settings of a prediction; the roadmap's seed is ``seed``."""
+
+    seed: int = 0
+    roadmap: RoadmapConfig = field(default_factory=RoadmapConfig)
+    tighten: tuple[float, ...] = (0.25, 0.5, 0.75)
+    relax: tuple[float, ...] = (1.25, 1.5, 2.0, 3.0, 4.0)
+    max_steps: int = 2000
+    avoid_collision_states: bool = True
+
+    def validate(self) -> None:
+        """Raise :class:`~cbnirl.models.errors.ModelInputError` naming a bad field."""
+        if any(not 0 < s < 1 for s in self.tighten):
+            raise ModelInputError(f"tighten: scales must lie in (0, 1), got {self.tighten}")
+        if any(s <= 1 for s in self.relax):
+            raise ModelInputError(f"relax: scales must exceed 1, got {self.relax}")
+        if self.max_steps < 1:
+            raise ModelInputError(f"max_steps must be >= 1, got {self.max_steps}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-dict form for result files."""
+        return dataclasses.asdict(self)
+
+
+class Leg(NamedTuple):
+    """How one partition was replayed."""
+
+    subgoal: int  # roadmap state the subgoal was mapped to
+    feature_distance: float  # |features(subgoal) - learned subgoal features|
+    constrained: bool  # the learned partition has a constraint
+    band_scale: float | None  # zeta scale the subgoal was mapped in (None: dropped/none)
+    plan_scale: float | None  # zeta scale the leg was planned in
+    steps: int
+    reached: bool
+
+
+class Prediction(NamedTuple):
+    """A rolled-out trajectory in a new world."""
+
+    roadmap: Roadmap
+    visited: np.ndarray  # (T,) roadmap states, start first
+    legs: tuple[Leg, ...]
+    reached_goal: bool
+    collisions: int  # visited states inside a wall plus moves across one (0 by construction)
+    seconds: dict[str, float]
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(T, 2) coordinates of the visited states."""
+        return self.roadmap.states[self.visited]
+
+
+def check_features(task: LearnedTask, names: tuple[str, ...], source: str) -> None:
+    """A task only transfers to worlds with the same kind of features.
+
+    Raises
+    ------
+    InputError
+        Naming both feature sets.
+    """
+    if tuple(names) != tuple(task.feature_names):
+        raise InputError(
+            source,
+            "type",
+            f"the world's features {list(names)} differ from the training "
+            f"world's {list(task.feature_names)}; a task learned in one kind of world (passage or "
+            "walls, same number of walls) only replays in the same kind",
+        )
+
+
+def band_mask(features: np.ndarray, part: LearnedPartition, scale: float) -> np.ndarray:
+    """States inside the partition's band with zeta scaled by ``scale`` (all for no constraint)."""
+    if part.columns.size == 0:
+        return np.ones(len(features), dtype=bool)
+    dev = np.abs(features[:, part.columns] - part.mean)
+    return np.all(dev <= scale * part.zeta, axis=1)
+
+
+def reachable(neighbors: np.ndarray, mask: np.ndarray, source: int) -> np.ndarray:
+    """States reachable from ``source`` by edges into ``mask`` states, ``source`` included."""
+    n, a = neighbors.shape
+    src = np.repeat(np.arange(n), a)
+    dst = neighbors.ravel()
+    keep = mask[dst] & (dst != src)
+    graph = sp.csr_matrix((np.ones(keep.sum()), (src[keep], dst[keep])), shape=(n, n))
+    order = csgraph.breadth_first_order(graph, source, directed=True, return_predecessors=False)
+    out = np.zeros(n, dtype=bool)
+    out[order] = True
+    return out
+
+
+def _map_subgoal(
+    roadmap: Roadmap, part: LearnedPartition, allowed: np.ndarray, source: int, scales: list
+) -> tuple[int, float, float | None] | None:
+    """(state, feature distance, scale) of the mapped subgoal at the first scale that has one."""
+    for scale in scales:
+        mask = allowed & (band_mask(roadmap.features, part, scale) if scale else True)
+        candidates = np.flatnonzero(reachable(roadmap.neighbors, mask, source) & mask)
+        candidates = candidates[candidates != source] if len(candidates) > 1 else candidates
+        if len(candidates):
+            dist = np.linalg.norm(roadmap.features[candidates] - part.subgoal_features, axis=1)
+            best = int(np.argmin(dist))
+            return int(candidates[best]), float(dist[best]), scale
+    return None
+
+
+def _leg_values(roadmap: Roadmap, mask: np.ndarray, goal: int, task: LearnedTask) -> np.ndarray:
+    """Q* over all states, (S, A), for reaching ``goal`` through ``mask`` states."""
+    goals = np.array([goal])
+    if task.p_success == 1.0:
+        values, _ = bfs_values(roadmap.neighbors, mask, goals, task.gamma)
+    else:
+        values, _ = value_iteration(roadmap.neighbors, mask, goals, task.gamma, task.p_success)
+    return q_values(roadmap.neighbors, mask, goals, values, task.gamma, task.p_success)[0]
+
+
+def _plan_mask(
+    roadmap: Roadmap, part: LearnedPartition, allowed, source, goal, scales
+) -> tuple[np.ndarray, float | None]:
+    """The narrowest band (over ``scales``, ascending) linking ``source`` to ``goal``."""
+    for scale in scales:
+        mask = allowed & band_mask(roadmap.features, part, scale)
+        mask[goal] = True
+        if reachable(roadmap.neighbors, mask, source)[goal]:
+            return mask, scale
+    mask = allowed.copy()
+    mask[goal] = True
+    return mask, None
+
+
+def _tie_scores(roadmap: Roadmap, part: LearnedPartition, goal: int, constrained: bool):
+    if constrained:
+        return np.sum(((roadmap.features[:, part.columns] - part.mean) / part.zeta) ** 2, axis=1)
+    return np.linalg.norm(roadmap.states - roadmap.states[goal], axis=1)
+
+
+def _walk(neighbors, q, scores, source, goal, max_steps) -> list[int]:
+    """Greedy actions from ``source``; ties to the lowest score; stops at ``goal`` or stuck."""
+    path, s = [source], source
+    while s != goal and len(path) <= max_steps:
+        nb = neighbors[s]
+        qs = np.where(nb != s, q[s], -np.inf)
+        best = np.flatnonzero(qs >= qs.max() - 1e-9 * max(1.0, abs(qs.max())))
+        if not np.isfinite(qs.max()) or qs.max() <= 0:
+            break  # no successor leads to the goal: stuck, reported by the caller
+        s = int(nb[best[np.argmin(scores[nb[best]])]])
+        path.append(s)
+    return path
+
+
+def _replay_leg(roadmap, task, part, allowed, source, cfg, steps_left):
+    constrained = part.columns.size > 0
+    scales = [1.0, *cfg.relax] if constrained else [None]
+    mapped = _map_subgoal(roadmap, part, allowed, source, scales)
+    if mapped is None and constrained:
+        mapped = _map_subgoal(roadmap, part, allowed, source, [None])  # constraint dropped
+    if mapped is None:
+        return [source], Leg(source, float("inf"), constrained, None, None, 0, False)
+    goal, dist, scale = mapped
+    if scale is None:
+        mask, plan_scale = allowed.copy(), None
+        mask[goal] = True
+    else:
+        tight = [s * scale for s in cfg.tighten if s * scale < scale] + [scale]
+        mask, plan_scale = _plan_mask(roadmap, part, allowed, source, goal, tight)
+    q = _leg_values(roadmap, mask, goal, task)
+    scores = _tie_scores(roadmap, part, goal, constrained and plan_scale is not None)
+    path = _walk(roadmap.neighbors, q, scores, source, goal, steps_left)
+    leg = Leg(goal, dist, constrained, scale, plan_scale, len(path) - 1, path[-1] == goal)
+    return path, leg
+
+
+def count_collisions(world: World, points: np.ndarray) -> int:
+    """Visited points inside a wall plus moves between consecutive points that cross one."""
+    inside = int(np.sum(world.in_collision(points)))
+    if len(points) < 2:
+        return inside
+    return inside + int(np.sum(world.blocked(points[:-1], points[1:])))
+
+
+def rollout(task: LearnedTask, world: World, roadmap: Roadmap, cfg: PredictConfig) -> Prediction:
+    """Replay ``task`` on a given roadmap of ``world`` from its start state.
+
+    Parameters
+    ----------
+    task : LearnedTask
+        The learned partitions, in order.
+    world : World
+        The world the roadmap covers (for the collision check).
+    roadmap : Roadmap
+        Its roadmap; ``roadmap.features`` must be of the task's kind.
+    cfg : PredictConfig
+        Band schedules, step limit.
+
+    Returns
+    -------
+    Prediction
+    """
+    cfg.validate()
+    check_features(task, roadmap.feature_names, world.source)
+    t0 = time.perf_counter()
+    allowed = (
+        ~roadmap.collision if cfg.avoid_collision_states else np.ones(len(roadmap.states), bool)
+    )
+    visited, legs, s = [roadmap.start], [], roadmap.start
+    for part in task.partitions:
+        path, leg = _replay_leg(roadmap, task, part, allowed, s, cfg, cfg.max_steps - len(visited))
+        visited += path[1:]
+        legs.append(leg)
+        s = path[-1]
+        if not leg.reached:
+            break
+    visited = np.asarray(visited, dtype=np.int64)
+    points = roadmap.states[visited]
+    near_goal = np.linalg.norm(points[-1] - world.goal) <= _goal_tolerance(roadmap)
+    return Prediction(
+        roadmap=roadmap,
+        visited=visited,
+        legs=tuple(legs),
+        reached_goal=bool(all(leg.reached for leg in legs) and near_goal),
+        collisions=count_collisions(world, points),
+        seconds={"rollout": time.perf_counter() - t0},
+    )
+
+
+def _goal_tolerance(roadmap: Roadmap) -> float:
+    """One edge: the goal counts as reached from any state adjacent to it."""
+    goal_nb = roadmap.neighbors[roadmap.goal]
+    return float(
+        np.max(np.linalg.norm(roadmap.states[goal_nb] - roadmap.states[roadmap.goal], axis=1))
+    )
+
+
+def predict(task: LearnedTask, world: World, cfg: PredictConfig | None = None, progress=False):
+    """Build ``world``'s roadmap (seeded by ``cfg.seed``) and replay ``task`` on it.
+
+    Returns
+    -------
+    Prediction
+    """
+    cfg = cfg or PredictConfig()
+    cfg.validate()
+    check_features(task, feature_names(world), world.source)
+    t0 = time.perf_counter()
+    rm_cfg = dataclasses.replace(cfg.roadmap, seed=cfg.seed)
+    roadmap = build_roadmap(world, rm_cfg, progress=progress)
+    built = time.perf_counter() - t0
+    pred = rollout(task, world, roadmap, cfg)
+    return pred._replace(seconds={"roadmap": built, **pred.seconds})
+
+
+def legs_to_dicts(pred: Prediction) -> list[dict[str, Any]]:
+    """Per-leg facts as plain dicts (for JSON output)."""
+    out = []
+    for leg in pred.legs:
+        d = leg._asdict()
+        d["subgoal_position"] = pred.roadmap.states[leg.subgoal].tolist()
+        d["feature_distance"] = (
+            None if not np.isfinite(leg.feature_distance) else d["feature_distance"]
+        )
+        d["relaxed"] = leg.band_scale is not None and leg.band_scale > 1
+        d["dropped_constraint"] = leg.constrained and leg.band_scale is None
+        out.append(d)
+    return out
