@@ -3,8 +3,11 @@
 For each partition in turn: map its subgoal to the reachable roadmap state whose features are
 nearest the learned subgoal's, inside the partition's constraint band; solve Q* for that
 (subgoal, band) on the new roadmap; follow the greedy action until the subgoal is reached; then
-switch to the next partition. Moves only follow roadmap edges, which never cross a wall, and
-states inside walls are excluded, so the path never passes through an obstacle.
+switch to the next partition, until the world's goal or the last subgoal is reached (or a step
+limit). Partitions are taken in the order the demonstration passes through them
+(:func:`~cbnirl.inference.task.replay_order`). Moves only follow roadmap edges, which never
+cross a wall, and states inside walls are excluded, so the path never passes through an
+obstacle.
 
 Two departures from a bare greedy rollout, both recorded per leg in the result:
 
@@ -249,8 +252,8 @@ def rollout(task: LearnedTask, world: World, roadmap: Roadmap, cfg: PredictConfi
         visited += path[1:]
         legs.append(leg)
         s = path[-1]
-        if not leg.reached:
-            break
+        if not leg.reached or s == roadmap.goal:
+            break  # stuck, or the task is done: the goal ends a replay whatever legs remain
     visited = np.asarray(visited, dtype=np.int64)
     points = roadmap.states[visited]
     near_goal = np.linalg.norm(points[-1] - world.goal) <= _goal_tolerance(roadmap)

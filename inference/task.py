@@ -34,6 +34,22 @@ class LearnedTask(NamedTuple):
     p_success: float
 
 
+def replay_order(mode: Mode) -> list[int]:
+    """Partitions in the order the demonstration passes through them: by the median index of
+    the observations each holds (ties and empty partitions by subgoal position).
+
+    Not by subgoal position alone: a partition whose subgoal lies early on the demonstration may
+    hold only a few observations near its end (the sampler lets partitions interleave), and
+    replaying it first would send the agent off the demonstrated route.
+    """
+    idx = np.arange(len(mode.assignment))
+    keys = []
+    for j, (g, _) in enumerate(mode.partitions):
+        members = idx[mode.assignment == j]
+        keys.append((float(np.median(members)) if members.size else float("inf"), g, j))
+    return [j for *_, j in sorted(keys)]
+
+
 def task_from_mode(problem: Problem, layout: ConstraintLayout, mode: Mode) -> LearnedTask:
     """The posterior mode as a :class:`LearnedTask` (partitions ordered along the demonstration).
 
@@ -49,10 +65,12 @@ def task_from_mode(problem: Problem, layout: ConstraintLayout, mode: Mode) -> Le
     Returns
     -------
     LearnedTask
+        Partitions in :func:`replay_order`.
     """
     cand = np.asarray(problem.candidate_features, dtype=np.int64)
     parts = []
-    for g, row in mode.partitions:
+    for j in replay_order(mode):
+        g, row = mode.partitions[j]
         active = np.flatnonzero(layout.features[row]) if cand.size else np.zeros(0, np.int64)
         grid = int(layout.grid_index[row])
         mean = np.asarray(problem.feature_grid[grid], float)[active] if active.size else None
@@ -88,3 +106,20 @@ def task_to_dict(task: LearnedTask) -> dict[str, Any]:
             for p in task.partitions
         ],
     }
+
+
+def task_from_dict(data: dict[str, Any]) -> LearnedTask:
+    """Inverse of :func:`task_to_dict`."""
+    names = tuple(data["feature_names"])
+    parts = []
+    for p in data["partitions"]:
+        cons = p["constraint"] or {}
+        parts.append(
+            LearnedPartition(
+                subgoal_features=np.asarray([p["subgoal_features"][n] for n in names], float),
+                columns=np.asarray([names.index(n) for n in cons], dtype=np.int64),
+                mean=np.asarray([c["mean"] for c in cons.values()], float),
+                zeta=np.asarray([c["zeta"] for c in cons.values()], float),
+            )
+        )
+    return LearnedTask(names, tuple(parts), float(data["gamma"]), float(data["p_success"]))

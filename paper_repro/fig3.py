@@ -1,0 +1,94 @@
+"""Fig. 3: BN-IRL against CBN-IRL trajectories. Top: the semicircle (trained and replayed in
+it). Bottom: trained on one sinusoidal passage, replayed in a new one.
+
+    python paper_repro/fig3.py
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from cbnirl.analysis.experiments import file_digest
+from cbnirl.analysis.fig4 import fig3_figure
+from cbnirl.analysis.io import atomic_savefig, atomic_write_json
+from cbnirl.analysis.scripts import fail_on, parse_args, write_summary
+from cbnirl.analysis.sweep import Task, collect, run_sweep
+from cbnirl.sim.builtins import semicircle, sinusoid
+from cbnirl.sim.demos import reference_path
+
+EXP = "cbnirl.analysis.experiments:"
+
+
+@dataclass(frozen=True)
+class Args:
+    semicircle_eta: float = 0.1  # both methods; BN-IRL then finds few subgoals
+    passage_eta_cbnirl: float = 0.1
+    passage_eta_bnirl: float = 10.0  # the paper's "BN-IRL with many subgoals"
+    test_h: float = 2.5  # the new passage
+    test_w: float = 2.5
+    test_theta0: float = 1.0
+    seed: int = 0
+    n_states: int = 5000
+    chains: int = 4
+    warmup: int = 500
+    samples: int = 3000
+    out: Path = Path("runs/fig3")
+    results: Path = Path("paper_repro/results")
+
+
+def _sampler(args: Args) -> dict:
+    return {"n_states": args.n_states, "chains": args.chains, "warmup": args.warmup,
+            "samples": args.samples}  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    args, executor, progress = parse_args(Args, argv, __doc__)
+    s, base = _sampler(args), {"seed": args.seed, "h": 1.5, "w": 1.5, "theta0": 0.0}
+    train = [
+        Task(f"semicircle_{m}", EXP + "semicircle_trial",
+             {"method": m, "eta": args.semicircle_eta, "seed": args.seed, **s})
+        for m in ("bnirl", "cbnirl")
+    ] + [
+        Task(f"passage_{m}", EXP + "passage_fit", {"method": m, "eta": eta, **base, **s})
+        for m, eta in (("bnirl", args.passage_eta_bnirl), ("cbnirl", args.passage_eta_cbnirl))
+    ]  # fmt: skip
+    report = run_sweep(train, args.out / "train", progress=progress, desc="fig3", **executor)
+    fail_on(report)
+    done = {r["key"]: r["result"] for r in collect(args.out / "train")}
+    tasks_file = args.out / "passage_tasks.json"
+    learned = {m: done[f"passage_{m}"]["task"] for m in ("bnirl", "cbnirl")}
+    if not tasks_file.exists() or json.loads(tasks_file.read_text()) != learned:
+        atomic_write_json(tasks_file, learned)
+    test = {"index": 0, "h": args.test_h, "w": args.test_w, "theta0": args.test_theta0,
+            "tasks_file": str(tasks_file), "tasks_sha256": file_digest(tasks_file),
+            "seed": args.seed, "n_states": args.n_states, "keep_paths": True}  # fmt: skip
+    report = run_sweep([Task("test", EXP + "passage_test", test)], args.out / "test",
+                       progress=progress, desc="fig3 test", **executor)  # fmt: skip
+    fail_on(report)
+    tested = collect(args.out / "test")[0]["result"]["results"]
+    circle, passage = semicircle(), sinusoid(args.test_h, args.test_w, args.test_theta0)
+    panels, summary = [], {}
+    for m in ("bnirl", "cbnirl"):
+        r = done[f"semicircle_{m}"]
+        subgoals = [leg["subgoal_position"] for leg in r["legs"]]
+        title = f"semicircle: {m}, {r['n_subgoals']} subgoals, DTW {r['dtw']:.0f}"
+        panels.append({"world": circle, "reference": reference_path(circle), "path": r["path"],
+                       "subgoals": subgoals, "method": m, "title": title})  # fmt: skip
+        summary[f"semicircle_{m}"] = {"n_subgoals": r["n_subgoals"], "dtw": r["dtw"]}
+    for m in ("bnirl", "cbnirl"):
+        r, k = tested[m], done[f"passage_{m}"]["n_subgoals"]
+        title = f"new passage: {m}, {k} subgoals, DTW {r['dtw']:.0f}"
+        panels.append({"world": passage, "reference": reference_path(passage), "path": r["path"],
+                       "subgoals": r["subgoals"], "method": m, "title": title})  # fmt: skip
+        summary[f"passage_{m}"] = {"n_subgoals": k, "dtw": r["dtw"]}
+    atomic_savefig(args.results / "fig3.png", fig3_figure(panels), dpi=110)
+    write_summary(args.results / "fig3.json", args, summary, report)
+    print(json.dumps(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

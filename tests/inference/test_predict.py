@@ -1,0 +1,172 @@
+"""Prediction in a new world: subgoal remapping, band relaxation, centred planning, walls."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cbnirl.inference.posterior import Mode
+from cbnirl.inference.predict import (
+    PredictConfig,
+    band_mask,
+    count_collisions,
+    predict,
+    reachable,
+    rollout,
+)
+from cbnirl.inference.task import (
+    LearnedPartition,
+    LearnedTask,
+    replay_order,
+    task_from_dict,
+    task_to_dict,
+)
+from cbnirl.models.errors import ModelInputError
+from cbnirl.models.value_iteration import hop_distances
+from cbnirl.sim.builtins import semicircle, sinusoid
+from cbnirl.sim.errors import InputError
+from cbnirl.sim.features import feature_names, features
+from cbnirl.sim.roadmap import RoadmapConfig, build_roadmap
+
+RATIO = 0  # column of wall_ratio among the passage features
+
+
+@pytest.fixture(scope="module")
+def passage():
+    world = sinusoid(2.0, 1.2, 0.4)
+    roadmap = build_roadmap(world, RoadmapConfig(n_states=1500, seed=5), progress=False)
+    return world, roadmap
+
+
+def _part(world, point, columns=(), mean=(), zeta=()) -> LearnedPartition:
+    return LearnedPartition(
+        features(world, np.asarray(point, float))[0],
+        np.asarray(columns, dtype=np.int64),
+        np.asarray(mean, float),
+        np.asarray(zeta, float),
+    )
+
+
+def _task(world, *parts) -> LearnedTask:
+    return LearnedTask(feature_names(world), tuple(parts), 0.95, 1.0)
+
+
+def test_unconstrained_leg_is_a_shortest_path_to_the_remapped_goal(passage) -> None:
+    world, rm = passage
+    pred = rollout(_task(world, _part(world, world.goal)), world, rm, PredictConfig())
+    (leg,) = pred.legs
+    assert leg.subgoal == rm.goal and leg.feature_distance == pytest.approx(0.0)
+    assert pred.reached_goal and pred.visited[0] == rm.start and pred.visited[-1] == rm.goal
+    hops = hop_distances(rm.neighbors, ~rm.collision, np.array([rm.goal]))[0]
+    assert len(pred.visited) - 1 == hops[rm.start]
+    # Every move is a roadmap edge.
+    for a, b in zip(pred.visited[:-1], pred.visited[1:], strict=True):
+        assert b in rm.neighbors[a]
+
+
+def test_constrained_leg_stays_in_its_band_and_walls_are_never_crossed(passage) -> None:
+    world, rm = passage
+    part = _part(world, world.goal, [RATIO], [0.5], [0.2])
+    pred = rollout(_task(world, part), world, rm, PredictConfig())
+    (leg,) = pred.legs
+    assert pred.reached_goal and pred.collisions == 0
+    assert leg.band_scale == 1.0 and leg.plan_scale <= 1.0
+    ratio = rm.features[pred.visited[1:], RATIO]
+    assert np.all(np.abs(ratio - 0.5) <= 0.2 * leg.plan_scale + 1e-12)
+    assert count_collisions(world, rm.states[pred.visited]) == 0
+
+
+def test_centred_planning_keeps_closer_to_the_mean_than_the_plain_band(passage) -> None:
+    world, rm = passage
+    part = _part(world, world.goal, [RATIO], [0.5], [0.3])
+    plain = rollout(_task(world, part), world, rm, PredictConfig(tighten=()))
+    centred = rollout(_task(world, part), world, rm, PredictConfig())
+    dev = lambda p: np.mean(np.abs(rm.features[p.visited, RATIO] - 0.5))  # noqa: E731
+    assert centred.legs[0].plan_scale < 1.0 and plain.legs[0].plan_scale == 1.0
+    assert dev(centred) < dev(plain)
+
+
+def test_an_unreachable_band_is_relaxed_step_by_step_and_recorded(passage) -> None:
+    world, rm = passage
+    # Truncation (eq. 2) only enters a band through an edge, so a band is reachable only if
+    # it holds a neighbour of the start. Put its lower edge just above every neighbour.
+    nb = rm.neighbors[rm.start]
+    top = float(rm.features[nb[~rm.collision[nb]], RATIO].max())
+    part = _part(world, world.goal, [RATIO], [top + 0.055], [0.05])
+    pred = rollout(_task(world, part), world, rm, PredictConfig())
+    (leg,) = pred.legs
+    assert leg.band_scale is not None and leg.band_scale > 1.0
+    free = ~rm.collision
+    at_one = band_mask(rm.features, part, 1.0) & free
+    assert not np.any(reachable(rm.neighbors, at_one, rm.start) & at_one)
+    widened = band_mask(rm.features, part, leg.band_scale) & free
+    assert widened[leg.subgoal] and reachable(rm.neighbors, widened, rm.start)[leg.subgoal]
+
+
+def test_a_band_no_state_meets_is_dropped_not_random_walked(passage) -> None:
+    world, rm = passage
+    part = _part(world, world.goal, [RATIO], [5.0], [0.01])
+    pred = rollout(_task(world, part), world, rm, PredictConfig())
+    (leg,) = pred.legs
+    assert leg.constrained and leg.band_scale is None and leg.plan_scale is None
+    assert pred.reached_goal and len(pred.visited) < 200
+
+
+def test_partitions_switch_in_order_and_the_goal_ends_the_replay(passage) -> None:
+    world, rm = passage
+    mid = np.array([30.0, 30.0 + 5.0 * 2.0 * np.sin(1.2 * np.pi / 2 + 0.4) / 2.0])
+    task = _task(world, _part(world, mid), _part(world, world.goal), _part(world, world.start))
+    pred = rollout(task, world, rm, PredictConfig())
+    assert len(pred.legs) == 2  # the third leg (back to the start) never runs
+    first = pred.legs[0].subgoal
+    assert first in pred.visited and pred.visited[-1] == rm.goal
+    assert np.flatnonzero(pred.visited == first)[0] < len(pred.visited) - 1
+
+
+def test_prediction_is_reproducible_and_seeded(passage) -> None:
+    world, _ = passage
+    task = _task(world, _part(world, world.goal, [RATIO], [0.5], [0.2]))
+    cfg = PredictConfig(seed=2, roadmap=RoadmapConfig(n_states=1200))
+    a, b = predict(task, world, cfg), predict(task, world, cfg)
+    assert np.array_equal(a.positions, b.positions)
+    c = predict(task, world, PredictConfig(seed=3, roadmap=RoadmapConfig(n_states=1200)))
+    assert not np.array_equal(a.roadmap.states, c.roadmap.states)
+
+
+def test_a_task_only_replays_in_a_world_with_the_same_features(passage) -> None:
+    world, _ = passage
+    task = _task(world, _part(world, world.goal))
+    with pytest.raises(InputError, match="differ from the training"):
+        predict(task, semicircle(), PredictConfig(roadmap=RoadmapConfig(n_states=500)))
+
+
+@pytest.mark.parametrize("bad", [{"tighten": (1.5,)}, {"relax": (0.5,)}, {"max_steps": 0}], ids=str)
+def test_bad_prediction_settings_are_named(bad) -> None:
+    with pytest.raises(ModelInputError, match=next(iter(bad))):
+        PredictConfig(**bad).validate()
+
+
+def test_reachable_follows_edges_into_the_mask_only() -> None:
+    nb = np.array([[1, 0], [2, 1], [3, 2], [3, 3]])
+    mask = np.array([True, True, False, True])
+    assert reachable(nb, mask, 0).tolist() == [True, True, False, False]
+    assert reachable(nb, np.ones(4, bool), 0).all()
+
+
+def test_replay_order_follows_the_demonstration_not_the_subgoal_index() -> None:
+    # Partition 0 (subgoal 3) holds a few late observations; partition 1 (subgoal 9) the rest.
+    assignment = np.array([1, 1, 1, 1, 1, 1, 0, 0, 1, 1])
+    mode = Mode(((3, 0), (9, 1)), assignment, 1.0, 1.0, {2: 1.0})
+    assert replay_order(mode) == [1, 0]
+    mode = Mode(((3, 0), (9, 1)), np.array([0, 0, 0, 1, 1]), 1.0, 1.0, {2: 1.0})
+    assert replay_order(mode) == [0, 1]
+
+
+def test_task_json_round_trip(passage) -> None:
+    world, _ = passage
+    task = _task(world, _part(world, world.start), _part(world, world.goal, [RATIO], [0.5], [0.2]))
+    back = task_from_dict(task_to_dict(task))
+    assert back.feature_names == task.feature_names
+    for p, q in zip(task.partitions, back.partitions, strict=True):
+        for a, b in zip(p, q, strict=True):
+            assert np.array_equal(a, b)
