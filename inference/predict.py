@@ -5,9 +5,10 @@ nearest the learned subgoal's, inside the partition's constraint band; solve Q* 
 (subgoal, band) on the new roadmap; follow the greedy action until the subgoal is reached; then
 switch to the next partition, until the world's goal or the last subgoal is reached (or a step
 limit). Partitions are taken in the order the demonstration passes through them
-(:func:`~cbnirl.inference.task.replay_order`). Moves only follow roadmap edges, which never
-cross a wall, and states inside walls are excluded, so the path never passes through an
-obstacle.
+(:func:`~cbnirl.inference.task.replay_order`); if they end short of the goal, a closing leg
+reaches it under the constraint of the demonstration's last partition (recorded as such).
+Moves only follow roadmap edges, which never cross a wall, and states inside walls are excluded,
+so the path never passes through an obstacle.
 
 Two departures from a bare greedy rollout, both recorded per leg in the result:
 
@@ -76,6 +77,7 @@ class Leg(NamedTuple):
     plan_scale: float | None  # zeta scale the leg was planned in
     steps: int
     reached: bool
+    finish: bool = False  # the closing leg to the goal (LearnedTask.finish)
 
 
 class Prediction(NamedTuple):
@@ -254,6 +256,12 @@ def rollout(task: LearnedTask, world: World, roadmap: Roadmap, cfg: PredictConfi
         s = path[-1]
         if not leg.reached or s == roadmap.goal:
             break  # stuck, or the task is done: the goal ends a replay whatever legs remain
+    if task.finish is not None and legs and legs[-1].reached and s != roadmap.goal:
+        path, leg = _replay_leg(
+            roadmap, task, task.finish, allowed, s, cfg, cfg.max_steps - len(visited)
+        )
+        visited += path[1:]
+        legs.append(leg._replace(finish=True))
     visited = np.asarray(visited, dtype=np.int64)
     points = roadmap.states[visited]
     near_goal = np.linalg.norm(points[-1] - world.goal) <= _goal_tolerance(roadmap)

@@ -26,32 +26,56 @@ class LearnedPartition(NamedTuple):
 
 
 class LearnedTask(NamedTuple):
-    """The ordered partitions of a fitted demonstration, plus the MDP settings they assume."""
+    """The ordered partitions of a fitted demonstration, plus the MDP settings they assume.
+
+    ``finish`` reaches the training goal under the constraint of the partition that holds the
+    demonstration's last observation; a replay uses it only if the partitions leave the agent
+    short of the goal.
+    """
 
     feature_names: tuple[str, ...]
     partitions: tuple[LearnedPartition, ...]
     gamma: float
     p_success: float
+    finish: LearnedPartition | None = None
 
 
 def replay_order(mode: Mode) -> list[int]:
-    """Partitions in the order the demonstration passes through them: by the median index of
-    the observations each holds (ties and empty partitions by subgoal position).
+    """Partitions in the order the demonstration passes through them, never stepping back.
 
-    Not by subgoal position alone: a partition whose subgoal lies early on the demonstration may
-    hold only a few observations near its end (the sampler lets partitions interleave), and
-    replaying it first would send the agent off the demonstrated route.
+    The mode's assignment is read along the demonstration and runs of one partition are
+    collapsed; a partition is kept only if its subgoal lies further along the demonstration
+    than every subgoal kept before it (subgoal indices are in first-visit order). The sampler
+    lets partitions interleave, and a partition may hold a few observations far from its
+    subgoal: replaying every run would send the agent back and forth (to a subgoal at the start,
+    say), and sorting by subgoal alone would replay a late, unconstrained partition before the
+    constrained one that carried the demonstration up to it.
     """
-    idx = np.arange(len(mode.assignment))
-    keys = []
-    for j, (g, _) in enumerate(mode.partitions):
-        members = idx[mode.assignment == j]
-        keys.append((float(np.median(members)) if members.size else float("inf"), g, j))
-    return [j for *_, j in sorted(keys)]
+    order, furthest, previous = [], -1, None
+    for j in mode.assignment.tolist():
+        g = mode.partitions[j][0]
+        if j != previous and g > furthest:
+            order.append(j)
+            furthest = g
+        previous = j
+    return order
+
+
+def _partition(problem: Problem, layout: ConstraintLayout, g: int, row: int) -> LearnedPartition:
+    cand = np.asarray(problem.candidate_features, dtype=np.int64)
+    active = np.flatnonzero(layout.features[row]) if cand.size else np.zeros(0, np.int64)
+    grid = int(layout.grid_index[row])
+    mean = np.asarray(problem.feature_grid[grid], float)[active] if active.size else np.zeros(0)
+    return LearnedPartition(
+        subgoal_features=np.asarray(problem.features[problem.subgoals[g]], float),
+        columns=cand[active],
+        mean=mean,
+        zeta=np.asarray(problem.zeta, float)[active],
+    )
 
 
 def task_from_mode(problem: Problem, layout: ConstraintLayout, mode: Mode) -> LearnedTask:
-    """The posterior mode as a :class:`LearnedTask` (partitions ordered along the demonstration).
+    """The posterior mode as a :class:`LearnedTask`, partitions in :func:`replay_order`.
 
     Parameters
     ----------
@@ -65,25 +89,33 @@ def task_from_mode(problem: Problem, layout: ConstraintLayout, mode: Mode) -> Le
     Returns
     -------
     LearnedTask
-        Partitions in :func:`replay_order`.
     """
-    cand = np.asarray(problem.candidate_features, dtype=np.int64)
-    parts = []
-    for j in replay_order(mode):
-        g, row = mode.partitions[j]
-        active = np.flatnonzero(layout.features[row]) if cand.size else np.zeros(0, np.int64)
-        grid = int(layout.grid_index[row])
-        mean = np.asarray(problem.feature_grid[grid], float)[active] if active.size else None
-        parts.append(
-            LearnedPartition(
-                subgoal_features=np.asarray(problem.features[problem.subgoals[g]], float),
-                columns=cand[active],
-                mean=np.zeros(0) if mean is None else mean,
-                zeta=np.asarray(problem.zeta, float)[active],
-            )
-        )
+    parts = tuple(_partition(problem, layout, *mode.partitions[j]) for j in replay_order(mode))
+    last_row = mode.partitions[int(mode.assignment[-1])][1]
+    finish = _partition(problem, layout, len(problem.subgoals) - 1, last_row)
     return LearnedTask(
-        tuple(problem.feature_names), tuple(parts), float(problem.gamma), float(problem.p_success)
+        tuple(problem.feature_names), parts, float(problem.gamma), float(problem.p_success), finish
+    )
+
+
+def _part_dict(names: tuple[str, ...], p: LearnedPartition) -> dict[str, Any]:
+    return {
+        "subgoal_features": dict(zip(names, p.subgoal_features.tolist(), strict=True)),
+        "constraint": {
+            names[c]: {"mean": float(m), "zeta": float(z)}
+            for c, m, z in zip(p.columns, p.mean, p.zeta, strict=True)
+        }
+        or None,
+    }
+
+
+def _part_from(names: tuple[str, ...], p: dict[str, Any]) -> LearnedPartition:
+    cons = p["constraint"] or {}
+    return LearnedPartition(
+        subgoal_features=np.asarray([p["subgoal_features"][n] for n in names], float),
+        columns=np.asarray([names.index(n) for n in cons], dtype=np.int64),
+        mean=np.asarray([c["mean"] for c in cons.values()], float),
+        zeta=np.asarray([c["zeta"] for c in cons.values()], float),
     )
 
 
@@ -94,32 +126,20 @@ def task_to_dict(task: LearnedTask) -> dict[str, Any]:
         "feature_names": list(names),
         "gamma": task.gamma,
         "p_success": task.p_success,
-        "partitions": [
-            {
-                "subgoal_features": dict(zip(names, p.subgoal_features.tolist(), strict=True)),
-                "constraint": {
-                    names[c]: {"mean": float(m), "zeta": float(z)}
-                    for c, m, z in zip(p.columns, p.mean, p.zeta, strict=True)
-                }
-                or None,
-            }
-            for p in task.partitions
-        ],
+        "partitions": [_part_dict(names, p) for p in task.partitions],
+        "finish": None if task.finish is None else _part_dict(names, task.finish),
     }
 
 
 def task_from_dict(data: dict[str, Any]) -> LearnedTask:
     """Inverse of :func:`task_to_dict`."""
     names = tuple(data["feature_names"])
-    parts = []
-    for p in data["partitions"]:
-        cons = p["constraint"] or {}
-        parts.append(
-            LearnedPartition(
-                subgoal_features=np.asarray([p["subgoal_features"][n] for n in names], float),
-                columns=np.asarray([names.index(n) for n in cons], dtype=np.int64),
-                mean=np.asarray([c["mean"] for c in cons.values()], float),
-                zeta=np.asarray([c["zeta"] for c in cons.values()], float),
-            )
-        )
-    return LearnedTask(names, tuple(parts), float(data["gamma"]), float(data["p_success"]))
+    parts = tuple(_part_from(names, p) for p in data["partitions"])
+    finish = data.get("finish")
+    return LearnedTask(
+        names,
+        parts,
+        float(data["gamma"]),
+        float(data["p_success"]),
+        None if finish is None else _part_from(names, finish),
+    )

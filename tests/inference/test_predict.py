@@ -153,20 +153,34 @@ def test_reachable_follows_edges_into_the_mask_only() -> None:
     assert reachable(nb, np.ones(4, bool), 0).all()
 
 
-def test_replay_order_follows_the_demonstration_not_the_subgoal_index() -> None:
-    # Partition 0 (subgoal 3) holds a few late observations; partition 1 (subgoal 9) the rest.
-    assignment = np.array([1, 1, 1, 1, 1, 1, 0, 0, 1, 1])
-    mode = Mode(((3, 0), (9, 1)), assignment, 1.0, 1.0, {2: 1.0})
-    assert replay_order(mode) == [1, 0]
+def test_replay_order_follows_the_demonstration_and_never_steps_back() -> None:
+    # Partition 0 (subgoal 3) holds a few observations late on; partition 1 (the goal, 9) the
+    # rest: the demonstration reaches the goal through partition 1, so 0 is never replayed.
+    mode = Mode(((3, 0), (9, 1)), np.array([1, 1, 1, 1, 1, 1, 0, 0, 1, 1]), 1.0, 1.0, {2: 1.0})
+    assert replay_order(mode) == [1]
     mode = Mode(((3, 0), (9, 1)), np.array([0, 0, 0, 1, 1]), 1.0, 1.0, {2: 1.0})
     assert replay_order(mode) == [0, 1]
+    # A partition whose subgoal is the start (index 0) is behind by then: skipped.
+    mode = Mode(((0, 0), (4, 0), (9, 1)), np.array([1, 1, 0, 0, 2, 2]), 1.0, 1.0, {3: 1.0})
+    assert replay_order(mode) == [1, 2]
+
+
+def test_a_replay_that_ends_short_of_the_goal_closes_with_a_finishing_leg(passage) -> None:
+    world, rm = passage
+    mid = np.array([30.0, 30.0 + 5.0 * 2.0 * np.sin(1.2 * np.pi / 2 + 0.4) / 2.0])
+    finish = _part(world, world.goal, [RATIO], [0.5], [0.2])
+    task = _task(world, _part(world, mid))._replace(finish=finish)
+    pred = rollout(task, world, rm, PredictConfig())
+    assert [leg.finish for leg in pred.legs] == [False, True]
+    assert pred.reached_goal and pred.visited[-1] == rm.goal
 
 
 def test_task_json_round_trip(passage) -> None:
     world, _ = passage
     task = _task(world, _part(world, world.start), _part(world, world.goal, [RATIO], [0.5], [0.2]))
+    task = task._replace(finish=_part(world, world.goal))
     back = task_from_dict(task_to_dict(task))
     assert back.feature_names == task.feature_names
-    for p, q in zip(task.partitions, back.partitions, strict=True):
+    for p, q in zip((*task.partitions, task.finish), (*back.partitions, back.finish), strict=True):
         for a, b in zip(p, q, strict=True):
             assert np.array_equal(a, b)

@@ -49,7 +49,7 @@ def test_fig4_left_smoke(tmp_path: Path) -> None:
     assert all(float(r["dtw_total_mean"]) > 0 and float(r["floor_dtw_mean"]) > 0 for r in rows)
     assert (res / "fig4_left.png").stat().st_size > 10_000
     summary = json.loads((res / "fig4_left.json").read_text())
-    assert summary["sweep"]["done"] == 5 and summary["provenance"]["packages"]
+    assert summary["sweep"]["done"] == 5 and summary["provenance"]["versions"]
     again = _run("fig4_left.py", args)  # resumes: every task skipped
     assert json.loads((res / "fig4_left.json").read_text())["sweep"]["skipped"] == 5, again.stdout
 
