@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from cbnirl.analysis.fitjob import fit_world
-from cbnirl.analysis.metrics import dtw
+from cbnirl.analysis.metrics import dtw, dtw_resampled
 from cbnirl.analysis.predictjob import run_task
 from cbnirl.analysis.run import Run
 from cbnirl.inference.fit import FitConfig
@@ -57,8 +57,12 @@ def _fit(world: World, method: str, eta: float, seed: int, sampler: dict) -> Run
 
 
 def _score(points: np.ndarray, reference: np.ndarray, prefix: str = "") -> dict[str, float]:
-    d = dtw(points, reference)
-    return {f"{prefix}dtw": d.total, f"{prefix}dtw_per_point": d.per_point}
+    d, r = dtw(points, reference), dtw_resampled(points, reference)
+    return {
+        f"{prefix}dtw": d.total,
+        f"{prefix}dtw_per_point": d.per_point,
+        f"{prefix}dtw_resampled": r.total,
+    }
 
 
 def _model_trial(world, method, eta, seed, sampler) -> dict[str, Any]:

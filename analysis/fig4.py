@@ -48,6 +48,8 @@ def fig4_left_rows(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 "dtw_per_point_mean": float(np.mean([r["dtw_per_point"] for r in rs])),
                 "floor_dtw_mean": float(np.mean([r["floor_dtw"] for r in rs])),
                 "ratio_to_floor_mean": float(np.mean([r["dtw"] / r["floor_dtw"] for r in rs])),
+                "dtw_resampled_mean": float(np.mean([r["dtw_resampled"] for r in rs])),
+                "floor_dtw_resampled_mean": float(np.mean([r["floor_dtw_resampled"] for r in rs])),
                 "reached_goal": float(np.mean([r["reached_goal"] for r in rs])),
                 "collisions": int(sum(r["collisions"] for r in rs)),
             }
@@ -105,6 +107,7 @@ def fig4_right_rows(records: list[dict[str, Any]], fits: dict[str, dict]) -> lis
                 "dtw_total_std": d["std"],
                 "dtw_total_median": d["median"],
                 "dtw_per_point_mean": float(np.mean([r["dtw_per_point"] for r in rs])),
+                "dtw_resampled_mean": float(np.mean([r["dtw_resampled"] for r in rs])),
                 "reached_goal": float(np.mean([r["reached_goal"] for r in rs])),
                 "collisions": int(sum(r["collisions"] for r in rs)),
                 "relaxed_legs": int(sum(r["relaxed_legs"] for r in rs)),

@@ -62,3 +62,28 @@ def reached(path: np.ndarray, goal: np.ndarray, tolerance: float) -> bool:
     """Success in 2D: the path ends within ``tolerance`` of ``goal``."""
     end = _as_path("path", path)[-1]
     return bool(np.linalg.norm(end - np.asarray(goal, dtype=float)) <= tolerance)
+
+
+def resampled(path: np.ndarray, spacing: float) -> np.ndarray:
+    """``path`` resampled at equal arc-length steps of about ``spacing`` (ends kept)."""
+    from cbnirl.sim.geometry import arc_length, resample_path
+
+    a = _as_path("path", path)
+    length = float(arc_length(a)[-1]) if len(a) > 1 else 0.0
+    if length == 0.0:
+        return a[:1]
+    return resample_path(a, max(2, int(np.ceil(length / spacing)) + 1))
+
+
+def dtw_resampled(path: np.ndarray, reference: np.ndarray) -> DTW:
+    """DTW after resampling ``path`` at the reference's mean point spacing.
+
+    A secondary measure of shape: raw DTW also charges a path for taking longer steps than the
+    reference (each reference point is matched to a vertex, up to half a step away), so a
+    roadmap path of long edges scores worse than a dense one of the same shape.
+    """
+    b = _as_path("reference", reference)
+    from cbnirl.sim.geometry import arc_length
+
+    spacing = float(arc_length(b)[-1]) / max(len(b) - 1, 1)
+    return dtw(resampled(path, spacing) if spacing > 0 else path, b)

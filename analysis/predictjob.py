@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from cbnirl.analysis.io import atomic_write_json, atomic_write_text
-from cbnirl.analysis.metrics import dtw
+from cbnirl.analysis.metrics import dtw, dtw_resampled
 from cbnirl.analysis.provenance import provenance
 from cbnirl.analysis.run import Run
 from cbnirl.inference.predict import PredictConfig, Prediction, legs_to_dicts, predict
@@ -57,6 +57,7 @@ def prediction_metrics(world: World, pred: Prediction, n_subgoals: int) -> dict[
     if ref is not None:
         d = dtw(pred.positions, ref)
         out.update(dtw=d.total, dtw_per_point=d.per_point, dtw_reference_points=d.n_reference)
+        out["dtw_resampled"] = dtw_resampled(pred.positions, ref).total
     return out
 
 

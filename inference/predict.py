@@ -15,11 +15,12 @@ Two departures from a bare greedy rollout, both recorded per leg in the result:
 - *Band relaxation.* If no in-band state is reachable from where the leg starts (a band broken
   up by a sparse roadmap or a differently shaped world), zeta is widened step by step
   (``relax``); if even the widest band fails, the constraint is dropped for that leg.
-- *Centred planning.* A hop-optimal path in a band hugs its inner edge, as far from the learned
-  mean as the constraint allows. Every path inside a narrower band around the same mean also
-  satisfies the constraint, so the leg is planned in the narrowest band of ``tighten`` that still
-  links its start to the subgoal, and ties between optimal actions go to the successor nearest
-  the constraint mean (unconstrained legs: nearest the subgoal).
+- *Centred planning.* A hop-optimal path in a band hugs its inner edge, as far from where the
+  demonstration was as the constraint allows. Every path inside a sub-band also satisfies the
+  constraint, so the leg is planned in the narrowest sub-band (``tighten`` times zeta) about
+  where the demonstration was in the band (the mean features of the partition's observations)
+  that still links its start to the subgoal, and ties between optimal actions go to the
+  successor nearest that centre (unconstrained legs: nearest the subgoal).
 """
 
 from __future__ import annotations
@@ -160,12 +161,24 @@ def _leg_values(roadmap: Roadmap, mask: np.ndarray, goal: int, task: LearnedTask
     return q_values(roadmap.neighbors, mask, goals, values, task.gamma, task.p_success)[0]
 
 
+def centred_mask(features: np.ndarray, part: LearnedPartition, scale: float) -> np.ndarray:
+    """States within ``scale x zeta`` of where the demonstration was in the band."""
+    centre = part.mean if part.centre is None else part.centre
+    return np.all(np.abs(features[:, part.columns] - centre) <= scale * part.zeta, axis=1)
+
+
 def _plan_mask(
-    roadmap: Roadmap, part: LearnedPartition, allowed, source, goal, scales
+    roadmap: Roadmap, part: LearnedPartition, allowed, source, goal, band_scale, scales
 ) -> tuple[np.ndarray, float | None]:
-    """The narrowest band (over ``scales``, ascending) linking ``source`` to ``goal``."""
+    """The narrowest centred sub-band of the band (``scales`` ascending, the band itself last)
+    that links ``source`` to ``goal``."""
+    band = allowed & band_mask(roadmap.features, part, band_scale)
     for scale in scales:
-        mask = allowed & band_mask(roadmap.features, part, scale)
+        mask = (
+            band.copy()
+            if scale >= band_scale
+            else band & centred_mask(roadmap.features, part, scale)
+        )
         mask[goal] = True
         if reachable(roadmap.neighbors, mask, source)[goal]:
             return mask, scale
@@ -176,7 +189,8 @@ def _plan_mask(
 
 def _tie_scores(roadmap: Roadmap, part: LearnedPartition, goal: int, constrained: bool):
     if constrained:
-        return np.sum(((roadmap.features[:, part.columns] - part.mean) / part.zeta) ** 2, axis=1)
+        centre = part.mean if part.centre is None else part.centre
+        return np.sum(((roadmap.features[:, part.columns] - centre) / part.zeta) ** 2, axis=1)
     return np.linalg.norm(roadmap.states - roadmap.states[goal], axis=1)
 
 
@@ -208,7 +222,7 @@ def _replay_leg(roadmap, task, part, allowed, source, cfg, steps_left):
         mask[goal] = True
     else:
         tight = [s * scale for s in cfg.tighten if s * scale < scale] + [scale]
-        mask, plan_scale = _plan_mask(roadmap, part, allowed, source, goal, tight)
+        mask, plan_scale = _plan_mask(roadmap, part, allowed, source, goal, scale, tight)
     q = _leg_values(roadmap, mask, goal, task)
     scores = _tie_scores(roadmap, part, goal, constrained and plan_scale is not None)
     path = _walk(roadmap.neighbors, q, scores, source, goal, steps_left)

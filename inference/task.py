@@ -23,6 +23,9 @@ class LearnedPartition(NamedTuple):
     columns: np.ndarray  # (Kc,) int feature columns of the constraint (empty: unconstrained)
     mean: np.ndarray  # (Kc,) constraint mean
     zeta: np.ndarray  # (Kc,) constraint half-width
+    # (Kc,) where in the band the demonstration was: the mean feature value of the partition's
+    # observations (clipped into the band); replays keep near it. None: the band's mean.
+    centre: np.ndarray | None = None
 
 
 class LearnedTask(NamedTuple):
@@ -40,37 +43,67 @@ class LearnedTask(NamedTuple):
     finish: LearnedPartition | None = None
 
 
-def replay_order(mode: Mode) -> list[int]:
+MIN_RUN = 3
+
+
+def _runs(assignment: np.ndarray) -> list[tuple[int, int]]:
+    """(partition, length) of each run of equal labels along the demonstration."""
+    runs: list[list[int]] = []
+    for j in assignment.tolist():
+        if runs and runs[-1][0] == j:
+            runs[-1][1] += 1
+        else:
+            runs.append([j, 1])
+    return [(j, n) for j, n in runs]
+
+
+def replay_order(mode: Mode, min_run: int = MIN_RUN) -> list[int]:
     """Partitions in the order the demonstration passes through them, never stepping back.
 
-    The mode's assignment is read along the demonstration and runs of one partition are
-    collapsed; a partition is kept only if its subgoal lies further along the demonstration
-    than every subgoal kept before it (subgoal indices are in first-visit order). The sampler
-    lets partitions interleave, and a partition may hold a few observations far from its
-    subgoal: replaying every run would send the agent back and forth (to a subgoal at the start,
-    say), and sorting by subgoal alone would replay a late, unconstrained partition before the
-    constrained one that carried the demonstration up to it.
+    The mode's assignment is read along the demonstration as runs of one partition; runs
+    shorter than ``min_run`` observations are ignored (unless every run is that short; the last
+    run always counts), and a
+    partition is kept only if its subgoal lies further along the demonstration than every
+    subgoal kept before it (subgoal indices are in first-visit order).
+
+    Why: the sampler lets partitions interleave, and a partition may own a few observations far
+    from its subgoal (near the start, every subgoal ahead explains an action about equally).
+    Replaying every run would send the agent back and forth, to a subgoal at the start, say;
+    sorting by subgoal alone would replay a late, unconstrained partition that owns a stray
+    first observation before the constrained one that carried the demonstration up to it.
     """
-    order, furthest, previous = [], -1, None
-    for j in mode.assignment.tolist():
+    runs = _runs(mode.assignment)
+    if any(n >= min_run for _, n in runs):
+        # The last run is kept whatever its length: it is where the demonstration ends.
+        runs = [(j, n) for i, (j, n) in enumerate(runs) if n >= min_run or i == len(runs) - 1]
+    order, furthest = [], -1
+    for j, _ in runs:
         g = mode.partitions[j][0]
-        if j != previous and g > furthest:
+        if g > furthest:
             order.append(j)
             furthest = g
-        previous = j
     return order
 
 
-def _partition(problem: Problem, layout: ConstraintLayout, g: int, row: int) -> LearnedPartition:
+def _partition(
+    problem: Problem, layout: ConstraintLayout, g: int, row: int, members: np.ndarray
+) -> LearnedPartition:
     cand = np.asarray(problem.candidate_features, dtype=np.int64)
     active = np.flatnonzero(layout.features[row]) if cand.size else np.zeros(0, np.int64)
     grid = int(layout.grid_index[row])
     mean = np.asarray(problem.feature_grid[grid], float)[active] if active.size else np.zeros(0)
+    zeta = np.asarray(problem.zeta, float)[active]
+    columns = cand[active]
+    centre = mean
+    if members.size and columns.size:
+        observed = problem.features[np.asarray(problem.obs_states)[members]][:, columns]
+        centre = np.clip(observed.mean(axis=0), mean - zeta, mean + zeta)
     return LearnedPartition(
         subgoal_features=np.asarray(problem.features[problem.subgoals[g]], float),
-        columns=cand[active],
+        columns=columns,
         mean=mean,
-        zeta=np.asarray(problem.zeta, float)[active],
+        zeta=zeta,
+        centre=centre,
     )
 
 
@@ -90,20 +123,32 @@ def task_from_mode(problem: Problem, layout: ConstraintLayout, mode: Mode) -> Le
     -------
     LearnedTask
     """
-    parts = tuple(_partition(problem, layout, *mode.partitions[j]) for j in replay_order(mode))
-    last_row = mode.partitions[int(mode.assignment[-1])][1]
-    finish = _partition(problem, layout, len(problem.subgoals) - 1, last_row)
+
+    def members(j: int) -> np.ndarray:
+        return np.flatnonzero(mode.assignment == j)
+
+    parts = tuple(
+        _partition(problem, layout, *mode.partitions[j], members(j)) for j in replay_order(mode)
+    )
+    last = int(mode.assignment[-1])
+    finish = _partition(
+        problem, layout, len(problem.subgoals) - 1, mode.partitions[last][1], members(last)
+    )
     return LearnedTask(
         tuple(problem.feature_names), parts, float(problem.gamma), float(problem.p_success), finish
     )
+
+
+def _centre(p: LearnedPartition) -> np.ndarray:
+    return p.mean if p.centre is None else p.centre
 
 
 def _part_dict(names: tuple[str, ...], p: LearnedPartition) -> dict[str, Any]:
     return {
         "subgoal_features": dict(zip(names, p.subgoal_features.tolist(), strict=True)),
         "constraint": {
-            names[c]: {"mean": float(m), "zeta": float(z)}
-            for c, m, z in zip(p.columns, p.mean, p.zeta, strict=True)
+            names[c]: {"mean": float(m), "zeta": float(z), "centre": float(e)}
+            for c, m, z, e in zip(p.columns, p.mean, p.zeta, _centre(p), strict=True)
         }
         or None,
     }
@@ -116,6 +161,7 @@ def _part_from(names: tuple[str, ...], p: dict[str, Any]) -> LearnedPartition:
         columns=np.asarray([names.index(n) for n in cons], dtype=np.int64),
         mean=np.asarray([c["mean"] for c in cons.values()], float),
         zeta=np.asarray([c["zeta"] for c in cons.values()], float),
+        centre=np.asarray([c.get("centre", c["mean"]) for c in cons.values()], float),
     )
 
 

@@ -105,12 +105,22 @@ class SegmentIndex:
             return np.zeros(0, dtype=bool)
         mid = 0.5 * (p0 + p1)
         reach = 0.5 * float(np.linalg.norm(p1 - p0, axis=1).max()) + self.half + 1e-9
-        lists = self.tree.query_ball_point(mid, r=reach)
+        # Candidate (move, segment) pairs; the ball queries run from the smaller side, since
+        # turning one Python list per query point into arrays dominates for many moves.
+        if len(p0) > len(self.segments):
+            lists = cKDTree(mid).query_ball_point(self.tree.data, r=reach)
+            outer, inner = "seg", "move"
+        else:
+            lists = self.tree.query_ball_point(mid, r=reach)
+            outer, inner = "move", "seg"
         counts = np.fromiter((len(x) for x in lists), dtype=np.int64, count=len(lists))
         if counts.sum() == 0:
             return np.zeros(len(p0), dtype=bool)
-        move = np.repeat(np.arange(len(p0)), counts)
-        seg = np.concatenate([np.asarray(x, dtype=np.int64) for x in lists if x])
+        pairs = {
+            outer: np.repeat(np.arange(len(lists)), counts),
+            inner: np.concatenate([np.asarray(x, dtype=np.int64) for x in lists if x]),
+        }
+        move, seg = pairs["move"], pairs["seg"]
         hit = cross_pairs(p0[move], p1[move], self.segments[seg, 0], self.segments[seg, 1])
         return np.bincount(move[hit], minlength=len(p0)) > 0
 

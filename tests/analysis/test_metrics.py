@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from tslearn.metrics import dtw_path_from_metric
 
-from cbnirl.analysis.metrics import dtw, reached
+from cbnirl.analysis.metrics import dtw, dtw_resampled, reached
 
 
 def _brute(a: np.ndarray, b: np.ndarray) -> float:
@@ -54,3 +54,12 @@ def test_dtw_rejects_bad_paths(a, b, needle) -> None:
 def test_reached() -> None:
     assert reached(np.array([[0.0, 0.0], [1.0, 1.0]]), np.array([1.2, 1.0]), 0.5)
     assert not reached(np.array([[0.0, 0.0]]), np.array([1.2, 1.0]), 0.5)
+
+
+def test_resampled_dtw_does_not_charge_long_steps_along_the_same_curve() -> None:
+    t = np.linspace(0.0, np.pi, 181)
+    reference = np.stack([np.cos(t), np.sin(t)], axis=1) * 22.0
+    coarse = reference[::12]  # the same arc in steps 12x longer
+    assert dtw(coarse, reference).total > 50.0
+    assert dtw_resampled(coarse, reference).total < 0.1 * dtw(coarse, reference).total
+    assert dtw_resampled(reference, reference).total == pytest.approx(0.0, abs=1e-9)

@@ -44,6 +44,7 @@ def _part(world, point, columns=(), mean=(), zeta=()) -> LearnedPartition:
         np.asarray(columns, dtype=np.int64),
         np.asarray(mean, float),
         np.asarray(zeta, float),
+        np.asarray(mean, float),
     )
 
 
@@ -161,8 +162,14 @@ def test_replay_order_follows_the_demonstration_and_never_steps_back() -> None:
     mode = Mode(((3, 0), (9, 1)), np.array([0, 0, 0, 1, 1]), 1.0, 1.0, {2: 1.0})
     assert replay_order(mode) == [0, 1]
     # A partition whose subgoal is the start (index 0) is behind by then: skipped.
-    mode = Mode(((0, 0), (4, 0), (9, 1)), np.array([1, 1, 0, 0, 2, 2]), 1.0, 1.0, {3: 1.0})
+    mode = Mode(((0, 0), (4, 0), (9, 1)), np.array([1, 1, 1, 0, 0, 0, 2, 2]), 1, 1, {3: 1})
     assert replay_order(mode) == [1, 2]
+    # Runs shorter than three observations are the sampler's interleaving: a stray first
+    # observation of a late unconstrained partition does not open the replay.
+    mode = Mode(((7, 0), (9, 1)), np.array([0, 1, 1, 1, 0, 1, 1, 1, 1]), 1, 1, {2: 1})
+    assert replay_order(mode) == [1]
+    mode = Mode(((7, 0), (9, 1)), np.array([0, 1, 0, 1]), 1, 1, {2: 1})
+    assert replay_order(mode) == [0, 1]  # every run short: none is ignored
 
 
 def test_a_replay_that_ends_short_of_the_goal_closes_with_a_finishing_leg(passage) -> None:
