@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed-stamp
 # CI runs the slow tests too, at this fraction of their full size.
 SLOW_SCALE ?= 0.25
 
-.PHONY: venv demo test test-full bench lint format wheel check-wheel lock clean
+.PHONY: venv demo test test-full bench lint format wheel check-wheel lock clean repro-2d
 
 $(STAMP): requirements.lock pyproject.toml setup.py
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -30,6 +30,14 @@ test-full: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_qstar.py
 	$(BIN)/python benchmarks/bench_gibbs.py
+	$(BIN)/python benchmarks/bench_predict.py
+
+# The paper's 2D figures (Fig. 3, Fig. 4 left and right), resumable; EXECUTOR=ray for Ray.
+EXECUTOR ?= local
+repro-2d: $(STAMP)
+	$(BIN)/python paper_repro/fig3.py --executor $(EXECUTOR)
+	$(BIN)/python paper_repro/fig4_left.py --executor $(EXECUTOR)
+	$(BIN)/python paper_repro/fig4_right.py --executor $(EXECUTOR)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

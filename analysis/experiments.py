@@ -52,6 +52,7 @@ def _fit(world: World, method: str, eta: float, seed: int, sampler: dict) -> Run
         chains=sampler["chains"],
         warmup=sampler["warmup"],
         samples=sampler["samples"],
+        num_slots=sampler.get("truncation", 10),
     )
     return fit_world(world, None, problem_cfg, fit_cfg, progress=False)
 
@@ -74,6 +75,7 @@ def _model_trial(world, method, eta, seed, sampler) -> dict[str, Any]:
     mode = run.result.mode
     return {
         "n_subgoals": len(mode.partitions),
+        "truncation_hits": float(np.mean(run.result.derived.n_partitions >= sampler["truncation"])),
         "count_distribution": {str(k): v for k, v in mode.count_distribution.items()},
         "n_subgoals_mean": float(run.result.derived.n_subgoals.mean()),
         "floor_path": roadmap.states[run.visited].tolist(),
@@ -112,7 +114,7 @@ def _baseline_trial(world, method, seed, sampler) -> dict[str, Any]:
 
 def semicircle_trial(
     method: str, eta: float | None, seed: int, n_states: int = 5000,
-    chains: int = 4, warmup: int = 500, samples: int = 3000,
+    chains: int = 4, warmup: int = 500, samples: int = 3000, truncation: int = 10,
 ) -> dict[str, Any]:  # fmt: skip
     """Fig. 4 left, one point: learn in the semicircle and replay in it (same roadmap).
 
@@ -121,6 +123,7 @@ def semicircle_trial(
     """
     world = semicircle()
     sampler = {"n_states": n_states, "chains": chains, "warmup": warmup, "samples": samples}
+    sampler["truncation"] = truncation
     if method in MODEL_METHODS:
         out = _model_trial(world, method, float(eta), seed, sampler)
     elif method in BASELINES:
@@ -142,10 +145,11 @@ def random_passages(n: int, seed: int) -> list[dict[str, float]]:
 
 def passage_fit(
     method: str, eta: float, seed: int, h: float, w: float, theta0: float, n_states: int = 5000,
-    chains: int = 4, warmup: int = 500, samples: int = 3000,
+    chains: int = 4, warmup: int = 500, samples: int = 3000, truncation: int = 10,
 ) -> dict[str, Any]:  # fmt: skip
     """Fig. 4 right, training: learn from the demonstration of one passage."""
     sampler = {"n_states": n_states, "chains": chains, "warmup": warmup, "samples": samples}
+    sampler["truncation"] = truncation
     world = sinusoid(h, w, theta0)
     t0 = time.perf_counter()
     run = _fit(world, method, eta, seed, sampler)
@@ -153,7 +157,9 @@ def passage_fit(
     return {
         "method": method,
         "eta": eta,
-        "n_subgoals": len(task.partitions),
+        "n_subgoals": len(run.result.mode.partitions),
+        "replayed_partitions": len(task.partitions),
+        "truncation_hits": float(np.mean(run.result.derived.n_partitions >= truncation)),
         "count_distribution": {str(k): v for k, v in run.result.mode.count_distribution.items()},
         "task": task_to_dict(task),
         "seconds": time.perf_counter() - t0,

@@ -45,6 +45,8 @@ def fig4_left_rows(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 "dtw_total_mean": d["mean"],
                 "dtw_total_std": d["std"],
                 "dtw_total_median": d["median"],
+                "dtw_total_min": d["min"],
+                "dtw_total_max": d["max"],
                 "dtw_per_point_mean": float(np.mean([r["dtw_per_point"] for r in rs])),
                 "floor_dtw_mean": float(np.mean([r["floor_dtw"] for r in rs])),
                 "ratio_to_floor_mean": float(np.mean([r["dtw"] / r["floor_dtw"] for r in rs])),
@@ -69,9 +71,12 @@ def fig4_left_figure(rows: list[dict[str, Any]]) -> plt.Figure:
         e = np.array([r["dtw_total_std"] for r in rs])
         c, label = COLORS[method], LABELS[method]
         if rs[0]["eta"] == "":
+            # No eta: a line at the mean, the band from the best to the worst seed (a mean -
+            # std band would dip below zero on the log axis).
+            lo, hi = rs[0]["dtw_total_min"], rs[0]["dtw_total_max"]
             for a in (ax, bx):
-                a.axhspan(y[0] - e[0], y[0] + e[0], color=c, alpha=0.15)
-                a.axhline(y[0], color=c, lw=1.5, label=label)
+                a.axhspan(lo, hi, color=c, alpha=0.12)
+                a.axhline(y[0], color=c, lw=1.5, label=f"{label} (band: min-max)")
             continue
         x = np.array([r["subgoals_mean"] for r in rs])
         ax.errorbar(x, y, yerr=e, xerr=[r["subgoals_std"] for r in rs], fmt="o-", color=c,

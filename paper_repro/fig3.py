@@ -35,13 +35,14 @@ class Args:
     chains: int = 4
     warmup: int = 500
     samples: int = 3000
+    truncation: int = 20  # most partitions K; above the paper's subgoal counts at these eta
     out: Path = Path("runs/fig3")
     results: Path = Path("paper_repro/results")
 
 
 def _sampler(args: Args) -> dict:
     return {"n_states": args.n_states, "chains": args.chains, "warmup": args.warmup,
-            "samples": args.samples}  # fmt: skip
+            "samples": args.samples, "truncation": args.truncation}  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -33,6 +33,7 @@ class Args:
     chains: int = 4
     warmup: int = 500
     samples: int = 3000
+    truncation: int = 20  # most partitions K; above the paper's subgoal counts at these eta
     out: Path = Path("runs/fig4_left")
     results: Path = Path("paper_repro/results")
 
@@ -42,6 +43,7 @@ def tasks(args: Args) -> list[Task]:
     out = []
     sampler = {"n_states": args.n_states, "chains": args.chains, "warmup": args.warmup}
     sampler["samples"] = args.samples
+    sampler["truncation"] = args.truncation
     for s in range(args.seed, args.seed + args.seeds):
         for m in args.methods:
             etas = args.etas if m in ("cbnirl", "bnirl") else (None,)

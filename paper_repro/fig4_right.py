@@ -41,6 +41,7 @@ class Args:
     chains: int = 4
     warmup: int = 500
     samples: int = 3000
+    truncation: int = 20  # most partitions K; above the paper's subgoal counts at these eta
     out: Path = Path("runs/fig4_right")
     results: Path = Path("paper_repro/results")
 
@@ -49,6 +50,7 @@ def fit_tasks(args: Args) -> list[Task]:
     train = {"h": args.train_h, "w": args.train_w, "theta0": args.train_theta0}
     sampler = {"n_states": args.n_states, "chains": args.chains, "warmup": args.warmup}
     sampler["samples"] = args.samples
+    sampler["truncation"] = args.truncation
     return [
         Task(
             f"{m}_eta={eta:g}",

@@ -191,3 +191,47 @@ def test_task_json_round_trip(passage) -> None:
     for p, q in zip((*task.partitions, task.finish), (*back.partitions, back.finish), strict=True):
         for a, b in zip(p, q, strict=True):
             assert np.array_equal(a, b)
+
+
+def test_a_start_walled_off_from_the_goal_is_a_clear_error() -> None:
+    from cbnirl.sim.errors import RoadmapError
+    from cbnirl.sim.worlds import world_from_dict
+
+    ring = [[8 + 4 * np.cos(a), 30 + 4 * np.sin(a)] for a in np.linspace(0, 2 * np.pi, 40)]
+    world = world_from_dict(
+        {
+            "type": "walls",
+            "bounds": [0, 0, 60, 60],
+            "walls": [ring],
+            "start": [8, 30],
+            "goal": [50, 30],
+        },  # fmt: skip
+        "ring.json",
+    )
+    task = _task(world, _part(world, world.goal))
+    cfg = PredictConfig(roadmap=RoadmapConfig(n_states=400, max_rounds=5))
+    with pytest.raises(RoadmapError, match="ring.json.*could not be connected"):
+        predict(task, world, cfg)
+
+
+def test_the_centre_of_a_learned_band_is_where_the_partition_s_observations_were() -> None:
+    from cbnirl.inference.problem import ProblemConfig, prepare
+    from cbnirl.inference.task import task_from_mode
+    from cbnirl.models.layout import constraint_layout
+
+    world = sinusoid(1.5, 1.5, 0.0)
+    cfg = ProblemConfig(roadmap=RoadmapConfig(n_states=1500, seed=2), features=("wall_ratio",))
+    problem = prepare(world, None, cfg, progress=False).problem
+    layout = constraint_layout(1, len(problem.feature_grid))
+    n, g_last = len(problem.obs_states), len(problem.subgoals) - 1
+    half = n // 2
+    assignment = np.array([0] * half + [1] * (n - half))
+    mode = Mode(((g_last // 2, 1), (g_last, 3)), assignment, 1.0, 1.0, {2: 1.0})
+    task = task_from_mode(problem, layout, mode)
+    ratio = problem.features[problem.obs_states, 0]
+    first, second = task.partitions
+    for part, members in ((first, ratio[:half]), (second, ratio[half:])):
+        lo, hi = part.mean - part.zeta, part.mean + part.zeta
+        assert part.centre == pytest.approx(np.clip(members.mean(), lo, hi))
+    assert task.finish.mean == pytest.approx(second.mean)
+    assert task.finish.subgoal_features == pytest.approx(problem.features[problem.subgoals[-1]])
