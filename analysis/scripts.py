@@ -15,6 +15,7 @@ import io
 import sys
 import typing
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +24,23 @@ import numpy as np
 from cbnirl.analysis.io import atomic_write_json, atomic_write_text
 from cbnirl.analysis.provenance import provenance
 from cbnirl.analysis.sweep import SweepReport, add_executor_args, executor_kwargs
+
+
+@dataclass(frozen=True)
+class FitSettings:
+    """Roadmap size and sampler settings shared by the scripts (the library defaults, except a
+    truncation K = 20, above the subgoal counts the paper reports for its eta grids)."""
+
+    n_states: int = 5000
+    chains: int = 4
+    warmup: int = 500
+    samples: int = 3000
+    truncation: int = 20
+
+
+def fit_kwargs(args: FitSettings) -> dict[str, int]:
+    """The :class:`FitSettings` fields of ``args`` as task keyword arguments."""
+    return {f.name: getattr(args, f.name) for f in dataclasses.fields(FitSettings)}
 
 
 def _field_type(tp: Any) -> tuple[Any, bool]:
@@ -122,3 +140,42 @@ def fail_on(report: SweepReport) -> None:
         for f in report.failures:
             print(f"task {f.key} failed: {f.error}", file=sys.stderr)
         sys.exit(1)
+
+
+def planned_results(planned: Sequence[Any], out_dir: Path) -> dict[str, dict[str, Any]]:
+    """``{key: result}`` of the planned tasks only, by key (a sweep folder may also hold tasks
+    of other settings)."""
+    from cbnirl.analysis.sweep import collect
+
+    keys = {t.key for t in planned}
+    return {r["key"]: r["result"] for r in collect(out_dir) if r["key"] in keys}
+
+
+def print_rows(rows: list[dict[str, Any]], title: str, columns: Sequence[str]) -> None:
+    """The chosen columns of summary rows as a table on the terminal."""
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=title)
+    for c in columns:
+        table.add_column(c, justify="right")
+    for row in rows:
+        cells = [row.get(c, "") for c in columns]
+        table.add_row(*(f"{v:.3g}" if isinstance(v, float) else str(v) for v in cells))
+    Console().print(table)
+
+
+def publish(
+    args: Any, name: str, rows: list[dict[str, Any]], fig: Any, summary: dict, report
+) -> None:
+    """``<results>/<name>.csv``, ``.png`` and ``.json`` (atomically); exit 1 if tasks failed."""
+    import matplotlib.pyplot as plt
+
+    from cbnirl.analysis.io import atomic_savefig
+
+    write_csv(args.results / f"{name}.csv", rows)
+    atomic_savefig(args.results / f"{name}.png", fig, dpi=120)
+    plt.close(fig)
+    write_summary(args.results / f"{name}.json", args, summary, report)
+    print(f"wrote {args.results / name}.csv, .png and .json")
+    fail_on(report)

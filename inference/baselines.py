@@ -309,6 +309,15 @@ def _check_features(features: np.ndarray, num_states: int) -> None:
         )
 
 
+def _setup(neighbors, features, start, goal, visited, cfg):
+    """Checked inputs shared by both fits: demonstration arrays and standardised features."""
+    _check_config(cfg)
+    demo = _demo_arrays(neighbors, start, goal, visited, cfg.horizon, cfg.horizon_factor)
+    phi, mean, scale = standardize_features(features, cfg.standardize)
+    _check_features(phi, demo.mu.shape[0])
+    return demo, phi, mean, scale
+
+
 def fit_maxent(
     neighbors: np.ndarray,
     features: np.ndarray,
@@ -338,11 +347,8 @@ def fit_maxent(
         Learned reward and weights, the standardisation, history and wall time.
     """
     cfg = cfg or MaxEntConfig()
-    _check_config(cfg)
     t0 = time.perf_counter()
-    demo = _demo_arrays(neighbors, start, goal, visited, cfg.horizon, cfg.horizon_factor)
-    phi, mean, scale = standardize_features(features, cfg.standardize)
-    _check_features(phi, demo.mu.shape[0])
+    demo, phi, mean, scale = _setup(neighbors, features, start, goal, visited, cfg)
     rng = np.random.default_rng(cfg.seed)
     w0 = cfg.init_std * rng.standard_normal(phi.shape[1])
     if cfg.bias:
@@ -465,11 +471,8 @@ def fit_deep_maxent(
         Learned reward and network, the standardisation, history and wall time.
     """
     cfg = cfg or DeepMaxEntConfig()
-    _check_config(cfg)
     t0 = time.perf_counter()
-    demo = _demo_arrays(neighbors, start, goal, visited, cfg.horizon, cfg.horizon_factor)
-    phi, mean, scale = standardize_features(features, cfg.standardize)
-    _check_features(phi, demo.mu.shape[0])
+    demo, phi, mean, scale = _setup(neighbors, features, start, goal, visited, cfg)
     sizes = (phi.shape[1], *map(int, cfg.hidden), 1)
     params = init_mlp(
         jax.random.key(cfg.seed), sizes, _default_bias(demo.transitions, cfg.init_bias)

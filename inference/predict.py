@@ -4,9 +4,10 @@ For each partition in turn: map its subgoal to the reachable roadmap state whose
 nearest the learned subgoal's, inside the partition's constraint band; solve Q* for that
 (subgoal, band) on the new roadmap; follow the greedy action until the subgoal is reached; then
 switch to the next partition, until the world's goal or the last subgoal is reached (or a step
-limit). Partitions are taken in the order the demonstration passes through them
-(:func:`~cbnirl.inference.task.replay_order`); if they end short of the goal, a closing leg
-reaches it under the constraint of the demonstration's last partition (recorded as such).
+limit). The legs are the subgoals in the order the demonstration reaches them, each under the
+constraint active on that stretch of the demonstration
+(:func:`~cbnirl.inference.task.replay_legs`); if they end short of the goal, a closing leg
+reaches it under the constraint of the demonstration's last observation (recorded as such).
 Moves only follow roadmap edges, which never cross a wall, and states inside walls are excluded,
 so the path never passes through an obstacle.
 

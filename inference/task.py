@@ -43,46 +43,58 @@ class LearnedTask(NamedTuple):
     finish: LearnedPartition | None = None
 
 
-MIN_RUN = 3
+class Leg(NamedTuple):
+    """One leg of a replay: a subgoal, the constraint row active on the way to it, and the
+    observations that row comes from."""
+
+    subgoal: int  # index into problem.subgoals
+    row: int  # Q-table row of the constraint
+    members: np.ndarray  # observations of the stretch that carry this row
 
 
-def _runs(assignment: np.ndarray) -> list[tuple[int, int]]:
-    """(partition, length) of each run of equal labels along the demonstration."""
-    runs: list[list[int]] = []
-    for j in assignment.tolist():
-        if runs and runs[-1][0] == j:
-            runs[-1][1] += 1
-        else:
-            runs.append([j, 1])
-    return [(j, n) for j, n in runs]
+def subgoal_positions(problem: Problem) -> np.ndarray:
+    """Index along the demonstration's observations at which each candidate subgoal is first
+    reached (the last visited state, which has no observation, at N)."""
+    obs = np.asarray(problem.obs_states)
+    first = {}
+    for i, s in enumerate(obs.tolist()):
+        first.setdefault(s, i)
+    return np.asarray([first.get(int(s), len(obs)) for s in problem.subgoals], dtype=np.int64)
 
 
-def replay_order(mode: Mode, min_run: int = MIN_RUN) -> list[int]:
-    """Partitions in the order the demonstration passes through them, never stepping back.
+def replay_legs(problem: Problem, mode: Mode) -> list[Leg]:
+    """The mode's subgoals in the order the demonstration reaches them, each with the
+    constraint that was active on the stretch of demonstration leading to it.
 
-    The mode's assignment is read along the demonstration as runs of one partition; runs
-    shorter than ``min_run`` observations are ignored (unless every run is that short; the last
-    run always counts), and a
-    partition is kept only if its subgoal lies further along the demonstration than every
-    subgoal kept before it (subgoal indices are in first-visit order).
+    The stretch before a subgoal runs from the previous subgoal's position to its own; its
+    constraint is the most common constraint row among the partitions that own its
+    observations (ties, and an empty stretch: the subgoal's own partition's row).
 
-    Why: the sampler lets partitions interleave, and a partition may own a few observations far
-    from its subgoal (near the start, every subgoal ahead explains an action about equally).
-    Replaying every run would send the agent back and forth, to a subgoal at the start, say;
-    sorting by subgoal alone would replay a late, unconstrained partition that owns a stray
-    first observation before the constrained one that carried the demonstration up to it.
+    Why not each partition's own constraint on the way to its own subgoal: the sampler lets
+    partitions interleave, and a partition may own a few observations far from its subgoal (an
+    unconstrained partition near the goal that owns a stray early observation, say). Its own
+    subgoal is still a state the demonstration passed, so it is kept; but the constraint of the
+    way there is what the observations of that stretch followed.
     """
-    runs = _runs(mode.assignment)
-    if any(n >= min_run for _, n in runs):
-        # The last run is kept whatever its length: it is where the demonstration ends.
-        runs = [(j, n) for i, (j, n) in enumerate(runs) if n >= min_run or i == len(runs) - 1]
-    order, furthest = [], -1
-    for j, _ in runs:
-        g = mode.partitions[j][0]
-        if g > furthest:
-            order.append(j)
-            furthest = g
-    return order
+    pos = subgoal_positions(problem)
+    rows = np.asarray([row for _, row in mode.partitions])
+    by_subgoal: dict[int, int] = {}
+    for g, row in mode.partitions:
+        by_subgoal.setdefault(int(g), int(row))
+    legs, start = [], 0
+    for g in sorted(by_subgoal, key=lambda g: (pos[g], g)):
+        stretch = np.arange(start, pos[g])
+        own = by_subgoal[g]
+        if stretch.size:
+            counts = np.bincount(rows[mode.assignment[stretch]], minlength=int(rows.max()) + 1)
+            best = np.flatnonzero(counts == counts.max())
+            row = own if own in best else int(best[0])
+            members = stretch[rows[mode.assignment[stretch]] == row]
+        else:
+            row, members = own, np.zeros(0, dtype=np.int64)
+        legs.append(Leg(int(g), row, members))
+        start = max(start, int(pos[g]))
+    return legs
 
 
 def _partition(
@@ -108,7 +120,8 @@ def _partition(
 
 
 def task_from_mode(problem: Problem, layout: ConstraintLayout, mode: Mode) -> LearnedTask:
-    """The posterior mode as a :class:`LearnedTask`, partitions in :func:`replay_order`.
+    """The posterior mode as a :class:`LearnedTask`, one partition per leg of
+    :func:`replay_legs`.
 
     Parameters
     ----------
@@ -123,17 +136,15 @@ def task_from_mode(problem: Problem, layout: ConstraintLayout, mode: Mode) -> Le
     -------
     LearnedTask
     """
-
-    def members(j: int) -> np.ndarray:
-        return np.flatnonzero(mode.assignment == j)
-
-    parts = tuple(
-        _partition(problem, layout, *mode.partitions[j], members(j)) for j in replay_order(mode)
+    legs = replay_legs(problem, mode)
+    parts = tuple(_partition(problem, layout, leg.subgoal, leg.row, leg.members) for leg in legs)
+    # The closing leg (used only if the replay ends short of the goal): the training goal under
+    # the constraint of the demonstration's last observation.
+    last_row = mode.partitions[int(mode.assignment[-1])][1]
+    members = np.flatnonzero(
+        np.asarray([row for _, row in mode.partitions])[mode.assignment] == last_row
     )
-    last = int(mode.assignment[-1])
-    finish = _partition(
-        problem, layout, len(problem.subgoals) - 1, mode.partitions[last][1], members(last)
-    )
+    finish = _partition(problem, layout, len(problem.subgoals) - 1, last_row, members)
     return LearnedTask(
         tuple(problem.feature_names), parts, float(problem.gamma), float(problem.p_success), finish
     )

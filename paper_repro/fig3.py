@@ -14,8 +14,15 @@ from pathlib import Path
 from cbnirl.analysis.experiments import file_digest
 from cbnirl.analysis.fig4 import fig3_figure
 from cbnirl.analysis.io import atomic_savefig, atomic_write_json
-from cbnirl.analysis.scripts import fail_on, parse_args, write_summary
-from cbnirl.analysis.sweep import Task, collect, run_sweep
+from cbnirl.analysis.scripts import (
+    FitSettings,
+    fail_on,
+    fit_kwargs,
+    parse_args,
+    planned_results,
+    write_summary,
+)
+from cbnirl.analysis.sweep import Task, run_sweep
 from cbnirl.sim.builtins import semicircle, sinusoid
 from cbnirl.sim.demos import reference_path
 
@@ -23,7 +30,7 @@ EXP = "cbnirl.analysis.experiments:"
 
 
 @dataclass(frozen=True)
-class Args:
+class Args(FitSettings):
     semicircle_eta: float = 0.1  # both methods; BN-IRL then finds few subgoals
     passage_eta_cbnirl: float = 0.1
     passage_eta_bnirl: float = 10.0  # the paper's "BN-IRL with many subgoals"
@@ -31,23 +38,13 @@ class Args:
     test_w: float = 2.5
     test_theta0: float = 1.0
     seed: int = 0
-    n_states: int = 5000
-    chains: int = 4
-    warmup: int = 500
-    samples: int = 3000
-    truncation: int = 20  # most partitions K; above the paper's subgoal counts at these eta
     out: Path = Path("runs/fig3")
     results: Path = Path("paper_repro/results")
 
 
-def _sampler(args: Args) -> dict:
-    return {"n_states": args.n_states, "chains": args.chains, "warmup": args.warmup,
-            "samples": args.samples, "truncation": args.truncation}  # fmt: skip
-
-
 def main(argv: list[str] | None = None) -> int:
     args, executor, progress = parse_args(Args, argv, __doc__)
-    s, base = _sampler(args), {"seed": args.seed, "h": 1.5, "w": 1.5, "theta0": 0.0}
+    s, base = fit_kwargs(args), {"seed": args.seed, "h": 1.5, "w": 1.5, "theta0": 0.0}
     train = [
         Task(f"semicircle_{m}", EXP + "semicircle_trial",
              {"method": m, "eta": args.semicircle_eta, "seed": args.seed, **s})
@@ -58,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     ]  # fmt: skip
     report = run_sweep(train, args.out / "train", progress=progress, desc="fig3", **executor)
     fail_on(report)
-    done = {r["key"]: r["result"] for r in collect(args.out / "train")}
+    done = planned_results(train, args.out / "train")
     tasks_file = args.out / "passage_tasks.json"
     learned = {m: done[f"passage_{m}"]["task"] for m in ("bnirl", "cbnirl")}
     if not tasks_file.exists() or json.loads(tasks_file.read_text()) != learned:
@@ -66,10 +63,11 @@ def main(argv: list[str] | None = None) -> int:
     test = {"index": 0, "h": args.test_h, "w": args.test_w, "theta0": args.test_theta0,
             "tasks_file": str(tasks_file), "tasks_sha256": file_digest(tasks_file),
             "seed": args.seed, "n_states": args.n_states, "keep_paths": True}  # fmt: skip
-    report = run_sweep([Task("test", EXP + "passage_test", test)], args.out / "test",
-                       progress=progress, desc="fig3 test", **executor)  # fmt: skip
+    test_tasks = [Task("test", EXP + "passage_test", test)]
+    report = run_sweep(test_tasks, args.out / "test", progress=progress, desc="fig3 test",
+                       **executor)  # fmt: skip
     fail_on(report)
-    tested = collect(args.out / "test")[0]["result"]["results"]
+    tested = planned_results(test_tasks, args.out / "test")["test"]["results"]
     circle, passage = semicircle(), sinusoid(args.test_h, args.test_w, args.test_theta0)
     panels, summary = [], {}
     for m in ("bnirl", "cbnirl"):

@@ -15,25 +15,29 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from cbnirl.analysis.fig4 import fig4_left_figure, fig4_left_rows
-from cbnirl.analysis.io import atomic_savefig
-from cbnirl.analysis.scripts import fail_on, parse_args, write_csv, write_summary
-from cbnirl.analysis.sweep import Task, collect, run_sweep
+from cbnirl.analysis.scripts import (
+    FitSettings,
+    fit_kwargs,
+    parse_args,
+    planned_results,
+    print_rows,
+    publish,
+)
+from cbnirl.analysis.sweep import Task, run_sweep
 
 TRIAL = "cbnirl.analysis.experiments:semicircle_trial"
+COLUMNS = ("method", "eta", "trials", "subgoals_mean", "dtw_total_mean", "dtw_total_std",
+           "floor_dtw_mean", "ratio_to_floor_mean", "dtw_resampled_mean",
+           "reached_goal")  # fmt: skip
 
 
 @dataclass(frozen=True)
-class Args:
+class Args(FitSettings):
     # A log grid from 1e-2 to 16 that holds 0.1 and 1 exactly (the paper's reference points).
     etas: tuple[float, ...] = (0.01, 0.03, 0.1, 0.3, 1.0, 2.0, 4.0, 8.0, 16.0)
     methods: tuple[str, ...] = ("cbnirl", "bnirl", "maxent", "deepmaxent")
     seeds: int = 5
     seed: int = 0  # trial seeds are seed, seed + 1, ...
-    n_states: int = 5000
-    chains: int = 4
-    warmup: int = 500
-    samples: int = 3000
-    truncation: int = 20  # most partitions K; above the paper's subgoal counts at these eta
     out: Path = Path("runs/fig4_left")
     results: Path = Path("paper_repro/results")
 
@@ -41,9 +45,7 @@ class Args:
 def tasks(args: Args) -> list[Task]:
     """One task per (method, eta, seed); the baselines have no eta."""
     out = []
-    sampler = {"n_states": args.n_states, "chains": args.chains, "warmup": args.warmup}
-    sampler["samples"] = args.samples
-    sampler["truncation"] = args.truncation
+    sampler = fit_kwargs(args)
     for s in range(args.seed, args.seed + args.seeds):
         for m in args.methods:
             etas = args.etas if m in ("cbnirl", "bnirl") else (None,)
@@ -58,15 +60,9 @@ def main(argv: list[str] | None = None) -> int:
     args, executor, progress = parse_args(Args, argv, __doc__)
     planned = tasks(args)
     report = run_sweep(planned, args.out, progress=progress, desc="fig4 left", **executor)
-    keys = {t.key for t in planned}
-    records = [r["result"] for r in collect(args.out) if r["key"] in keys]
-    rows = fig4_left_rows(records)
-    write_csv(args.results / "fig4_left.csv", rows)
-    atomic_savefig(args.results / "fig4_left.png", fig4_left_figure(rows), dpi=120)
-    write_summary(args.results / "fig4_left.json", args, {"rows": rows}, report)
-    for row in rows:
-        print({k: (round(v, 3) if isinstance(v, float) else v) for k, v in row.items()})
-    fail_on(report)
+    rows = fig4_left_rows(list(planned_results(planned, args.out).values()))
+    print_rows(rows, "Fig. 4 left (DTW: total of Euclidean point distances)", COLUMNS)
+    publish(args, "fig4_left", rows, fig4_left_figure(rows), {"rows": rows}, report)
     return 0
 
 

@@ -19,16 +19,26 @@ from pathlib import Path
 
 from cbnirl.analysis.experiments import file_digest, random_passages
 from cbnirl.analysis.fig4 import fig4_right_figure, fig4_right_rows
-from cbnirl.analysis.io import atomic_savefig, atomic_write_json
-from cbnirl.analysis.scripts import fail_on, parse_args, write_csv, write_summary
-from cbnirl.analysis.sweep import Task, collect, run_sweep
+from cbnirl.analysis.io import atomic_write_json
+from cbnirl.analysis.scripts import (
+    FitSettings,
+    fail_on,
+    fit_kwargs,
+    parse_args,
+    planned_results,
+    print_rows,
+    publish,
+)
+from cbnirl.analysis.sweep import Task, run_sweep
 
 FIT = "cbnirl.analysis.experiments:passage_fit"
 TEST = "cbnirl.analysis.experiments:passage_test"
+COLUMNS = ("method", "eta", "subgoals", "passages", "dtw_total_mean", "dtw_total_std",
+           "dtw_total_median", "dtw_resampled_mean", "reached_goal", "collisions")  # fmt: skip
 
 
 @dataclass(frozen=True)
-class Args:
+class Args(FitSettings):
     passages: int = 1000
     etas: tuple[float, ...] = (0.01, 0.1, 1.0, 10.0)
     methods: tuple[str, ...] = ("cbnirl", "bnirl")
@@ -37,20 +47,13 @@ class Args:
     train_theta0: float = 0.0
     seed: int = 0  # fits and the test roadmaps' seeds
     passage_seed: int = 2019  # draws the test passages
-    n_states: int = 5000
-    chains: int = 4
-    warmup: int = 500
-    samples: int = 3000
-    truncation: int = 20  # most partitions K; above the paper's subgoal counts at these eta
     out: Path = Path("runs/fig4_right")
     results: Path = Path("paper_repro/results")
 
 
 def fit_tasks(args: Args) -> list[Task]:
     train = {"h": args.train_h, "w": args.train_w, "theta0": args.train_theta0}
-    sampler = {"n_states": args.n_states, "chains": args.chains, "warmup": args.warmup}
-    sampler["samples"] = args.samples
-    sampler["truncation"] = args.truncation
+    sampler = fit_kwargs(args)
     return [
         Task(
             f"{m}_eta={eta:g}",
@@ -82,30 +85,19 @@ def main(argv: list[str] | None = None) -> int:
     planned = fit_tasks(args)
     fit_report = run_sweep(planned, args.out / "fits", progress=progress, desc="fits", **executor)
     fail_on(fit_report)
-    keys = {t.key for t in planned}
-    fits = {r["key"]: r["result"] for r in collect(args.out / "fits") if r["key"] in keys}
+    fits = planned_results(planned, args.out / "fits")
     tasks_file = args.out / "learned_tasks.json"
     _write_if_changed(tasks_file, {k: v["task"] for k, v in fits.items()})
     planned = test_tasks(args, tasks_file)
     report = run_sweep(
         planned, args.out / "passages", progress=progress, desc="passages", **executor
     )
-    keys = {t.key for t in planned}
-    records = [r["result"] for r in collect(args.out / "passages") if r["key"] in keys]
+    records = list(planned_results(planned, args.out / "passages").values())
     rows = fig4_right_rows(records, fits)
-    write_csv(args.results / "fig4_right.csv", rows)
-    atomic_savefig(args.results / "fig4_right.png", fig4_right_figure(rows, records, fits), dpi=120)
-    summary = {
-        "rows": rows,
-        "fits": {
-            k: {kk: v[kk] for kk in ("method", "eta", "n_subgoals", "count_distribution")}
-            for k, v in fits.items()
-        },
-    }
-    write_summary(args.results / "fig4_right.json", args, summary, report)
-    for row in rows:
-        print({k: (round(v, 3) if isinstance(v, float) else v) for k, v in row.items()})
-    fail_on(report)
+    print_rows(rows, f"Fig. 4 right: {len(records)} passages (DTW: total)", COLUMNS)
+    keep = ("method", "eta", "n_subgoals", "truncation_hits", "count_distribution")
+    summary = {"rows": rows, "fits": {k: {kk: v.get(kk) for kk in keep} for k, v in fits.items()}}
+    publish(args, "fig4_right", rows, fig4_right_figure(rows, records, fits), summary, report)
     return 0
 
 

@@ -17,7 +17,7 @@ from cbnirl.inference.predict import (
 from cbnirl.inference.task import (
     LearnedPartition,
     LearnedTask,
-    replay_order,
+    replay_legs,
     task_from_dict,
     task_to_dict,
 )
@@ -154,22 +154,39 @@ def test_reachable_follows_edges_into_the_mask_only() -> None:
     assert reachable(nb, np.ones(4, bool), 0).all()
 
 
-def test_replay_order_follows_the_demonstration_and_never_steps_back() -> None:
-    # Partition 0 (subgoal 3) holds a few observations late on; partition 1 (the goal, 9) the
-    # rest: the demonstration reaches the goal through partition 1, so 0 is never replayed.
-    mode = Mode(((3, 0), (9, 1)), np.array([1, 1, 1, 1, 1, 1, 0, 0, 1, 1]), 1.0, 1.0, {2: 1.0})
-    assert replay_order(mode) == [1]
-    mode = Mode(((3, 0), (9, 1)), np.array([0, 0, 0, 1, 1]), 1.0, 1.0, {2: 1.0})
-    assert replay_order(mode) == [0, 1]
-    # A partition whose subgoal is the start (index 0) is behind by then: skipped.
-    mode = Mode(((0, 0), (4, 0), (9, 1)), np.array([1, 1, 1, 0, 0, 0, 2, 2]), 1, 1, {3: 1})
-    assert replay_order(mode) == [1, 2]
-    # Runs shorter than three observations are the sampler's interleaving: a stray first
-    # observation of a late unconstrained partition does not open the replay.
-    mode = Mode(((7, 0), (9, 1)), np.array([0, 1, 1, 1, 0, 1, 1, 1, 1]), 1, 1, {2: 1})
-    assert replay_order(mode) == [1]
-    mode = Mode(((7, 0), (9, 1)), np.array([0, 1, 0, 1]), 1, 1, {2: 1})
-    assert replay_order(mode) == [0, 1]  # every run short: none is ignored
+def _toy_problem(n_obs: int):
+    """A Problem whose observations visit states 0..n_obs in order (only what replay reads)."""
+    from types import SimpleNamespace
+
+    return SimpleNamespace(obs_states=np.arange(n_obs), subgoals=np.arange(n_obs + 1))
+
+
+def test_replay_legs_follow_the_demonstration_with_each_stretch_s_constraint() -> None:
+    # Partition 0: unconstrained, subgoal 6, owns two late observations; partition 1: row 2,
+    # subgoal 9 (the end), owns the rest. The way to subgoal 6 is the stretch 0..5, which
+    # partition 1's constraint governs; the way from 6 to 9 as well.
+    mode = Mode(((6, 0), (9, 2)), np.array([1, 1, 1, 1, 1, 0, 0, 1, 1]), 1.0, 1.0, {2: 1.0})
+    legs = replay_legs(_toy_problem(9), mode)
+    assert [(leg.subgoal, leg.row) for leg in legs] == [(6, 2), (9, 2)]
+    assert legs[0].members.tolist() == [0, 1, 2, 3, 4]
+    assert legs[1].members.tolist() == [7, 8]
+
+
+def test_replay_legs_visit_every_subgoal_once_in_demonstration_order() -> None:
+    # Interleaved BN-IRL-like partitions: subgoals 2, 5, 8 visited in that order whatever the
+    # labels; a subgoal at the start (0) is a zero-length first leg.
+    mode = Mode(
+        ((8, 0), (0, 0), (5, 0), (2, 0)), np.array([0, 3, 1, 2, 0, 2, 3, 0]), 1.0, 1.0, {4: 1}
+    )
+    legs = replay_legs(_toy_problem(8), mode)
+    assert [leg.subgoal for leg in legs] == [0, 2, 5, 8]
+    assert legs[0].members.size == 0 and all(leg.row == 0 for leg in legs)
+
+
+def test_each_stretch_takes_the_constraint_of_the_partitions_that_own_it() -> None:
+    mode = Mode(((3, 1), (4, 2)), np.array([0, 0, 0, 1]), 1.0, 1.0, {2: 1.0})
+    legs = replay_legs(_toy_problem(4), mode)
+    assert [(leg.subgoal, leg.row) for leg in legs] == [(3, 1), (4, 2)]
 
 
 def test_a_replay_that_ends_short_of_the_goal_closes_with_a_finishing_leg(passage) -> None:
