@@ -54,6 +54,9 @@ class PredictConfig:
     relax: tuple[float, ...] = (1.25, 1.5, 2.0, 3.0, 4.0)
     max_steps: int = 2000
     avoid_collision_states: bool = True
+    # How much worse (in feature distance) the reachable best subgoal may be than the best
+    # in-band state anywhere before the band counts as broken and is widened.
+    feature_tolerance: float = 0.05
 
     def validate(self) -> None:
         """Raise :class:`~cbnirl.models.errors.ModelInputError` naming a bad field."""
@@ -137,19 +140,44 @@ def reachable(neighbors: np.ndarray, mask: np.ndarray, source: int) -> np.ndarra
     return out
 
 
+def _best(roadmap: Roadmap, part: LearnedPartition, candidates: np.ndarray):
+    dist = np.linalg.norm(roadmap.features[candidates] - part.subgoal_features, axis=1)
+    best = int(np.argmin(dist))
+    return int(candidates[best]), float(dist[best])
+
+
 def _map_subgoal(
-    roadmap: Roadmap, part: LearnedPartition, allowed: np.ndarray, source: int, scales: list
+    roadmap: Roadmap,
+    part: LearnedPartition,
+    allowed: np.ndarray,
+    source: int,
+    scales: list,
+    tolerance: float,
 ) -> tuple[int, float, float | None] | None:
-    """(state, feature distance, scale) of the mapped subgoal at the first scale that has one."""
+    """(state, feature distance, scale) of the mapped subgoal.
+
+    At each scale in turn: the reachable in-band state with the nearest features, accepted if
+    it is within ``tolerance`` of the nearest in-band state reachable or not. Otherwise the band
+    is broken between here and where the subgoal belongs (a sparse roadmap, a narrower world),
+    and the next, wider scale is tried. If none is accepted, the scale whose reachable best is
+    nearest wins.
+    """
+    fallback = None
     for scale in scales:
         mask = allowed & (band_mask(roadmap.features, part, scale) if scale else True)
-        candidates = np.flatnonzero(reachable(roadmap.neighbors, mask, source) & mask)
-        candidates = candidates[candidates != source] if len(candidates) > 1 else candidates
-        if len(candidates):
-            dist = np.linalg.norm(roadmap.features[candidates] - part.subgoal_features, axis=1)
-            best = int(np.argmin(dist))
-            return int(candidates[best]), float(dist[best]), scale
-    return None
+        if not mask.any():
+            continue
+        reach = np.flatnonzero(reachable(roadmap.neighbors, mask, source) & mask)
+        reach = reach[reach != source] if len(reach) > 1 else reach
+        if len(reach) == 0:
+            continue
+        state, dist = _best(roadmap, part, reach)
+        _, anywhere = _best(roadmap, part, np.flatnonzero(mask))
+        if dist <= anywhere + tolerance:
+            return state, dist, scale
+        if fallback is None or dist < fallback[1]:
+            fallback = (state, dist, scale)
+    return fallback
 
 
 def _leg_values(roadmap: Roadmap, mask: np.ndarray, goal: int, task: LearnedTask) -> np.ndarray:
@@ -209,12 +237,29 @@ def _walk(neighbors, q, scores, source, goal, max_steps) -> list[int]:
     return path
 
 
-def _replay_leg(roadmap, task, part, allowed, source, cfg, steps_left):
+def _map_leg(roadmap, part, allowed, source, cfg, target):
+    """Mapped (state, feature distance, scale): the subgoal, or the given ``target`` state."""
     constrained = part.columns.size > 0
     scales = [1.0, *cfg.relax] if constrained else [None]
-    mapped = _map_subgoal(roadmap, part, allowed, source, scales)
-    if mapped is None and constrained:
-        mapped = _map_subgoal(roadmap, part, allowed, source, [None])  # constraint dropped
+    if target is not None:
+        for scale in scales:
+            mask = allowed & (band_mask(roadmap.features, part, scale) if scale else True)
+            mask[target] = True
+            if reachable(roadmap.neighbors, mask, source)[target]:
+                return target, float("nan"), scale
+        return target, float("nan"), None  # constraint dropped
+    mapped = _map_subgoal(roadmap, part, allowed, source, scales, cfg.feature_tolerance)
+    if constrained and (mapped is None or mapped[2] != 1.0):
+        # No scale linked the subgoal: without the constraint it may still be reachable.
+        free = _map_subgoal(roadmap, part, allowed, source, [None], cfg.feature_tolerance)
+        if mapped is None or (free is not None and free[1] + cfg.feature_tolerance < mapped[1]):
+            mapped = free
+    return mapped
+
+
+def _replay_leg(roadmap, task, part, allowed, source, cfg, steps_left, target=None):
+    constrained = part.columns.size > 0
+    mapped = _map_leg(roadmap, part, allowed, source, cfg, target)
     if mapped is None:
         return [source], Leg(source, float("inf"), constrained, None, None, 0, False)
     goal, dist, scale = mapped
@@ -272,8 +317,10 @@ def rollout(task: LearnedTask, world: World, roadmap: Roadmap, cfg: PredictConfi
         if not leg.reached or s == roadmap.goal:
             break  # stuck, or the task is done: the goal ends a replay whatever legs remain
     if task.finish is not None and legs and legs[-1].reached and s != roadmap.goal:
+        # The closing leg goes to the world's goal itself, in the band where it links.
+        steps_left = cfg.max_steps - len(visited)
         path, leg = _replay_leg(
-            roadmap, task, task.finish, allowed, s, cfg, cfg.max_steps - len(visited)
+            roadmap, task, task.finish, allowed, s, cfg, steps_left, roadmap.goal
         )
         visited += path[1:]
         legs.append(leg._replace(finish=True))

@@ -92,8 +92,11 @@ def test_an_unreachable_band_is_relaxed_step_by_step_and_recorded(passage) -> No
     # Truncation (eq. 2) only enters a band through an edge, so a band is reachable only if
     # it holds a neighbour of the start. Put its lower edge just above every neighbour.
     nb = rm.neighbors[rm.start]
-    top = float(rm.features[nb[~rm.collision[nb]], RATIO].max())
-    part = _part(world, world.goal, [RATIO], [top + 0.055], [0.05])
+    free_nb = nb[~rm.collision[nb]]
+    best = int(free_nb[np.argmax(rm.features[free_nb, RATIO])])
+    top = float(rm.features[best, RATIO])
+    # The subgoal looks like that neighbour, so the widened band holds a perfect match.
+    part = _part(world, rm.states[best], [RATIO], [top + 0.055], [0.05])
     pred = rollout(_task(world, part), world, rm, PredictConfig())
     (leg,) = pred.legs
     assert leg.band_scale is not None and leg.band_scale > 1.0
@@ -102,6 +105,23 @@ def test_an_unreachable_band_is_relaxed_step_by_step_and_recorded(passage) -> No
     assert not np.any(reachable(rm.neighbors, at_one, rm.start) & at_one)
     widened = band_mask(rm.features, part, leg.band_scale) & free
     assert widened[leg.subgoal] and reachable(rm.neighbors, widened, rm.start)[leg.subgoal]
+    assert leg.subgoal == best and leg.feature_distance == pytest.approx(0.0)
+
+
+def test_a_band_broken_before_the_subgoal_is_widened_until_it_links(passage) -> None:
+    world, rm = passage
+    # A narrow band about the centre line: the goal's features are matched in it, but the
+    # band breaks somewhere along a 1500-state passage; the replay widens it and records how.
+    part = _part(world, world.goal, [RATIO], [0.5], [0.02])
+    pred = rollout(_task(world, part), world, rm, PredictConfig())
+    (leg,) = pred.legs
+    assert pred.reached_goal and leg.subgoal == rm.goal
+    assert leg.band_scale is None or leg.band_scale > 1.0  # widened (or, at worst, dropped)
+    free = ~rm.collision
+    narrow = band_mask(rm.features, part, 1.0) & free
+    assert not (reachable(rm.neighbors, narrow | (np.arange(len(free)) == rm.goal), rm.start))[
+        rm.goal
+    ]
 
 
 def test_a_band_no_state_meets_is_dropped_not_random_walked(passage) -> None:
