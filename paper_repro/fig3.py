@@ -42,6 +42,10 @@ class Args(FitSettings):
     results: Path = Path("paper_repro/results")
 
 
+def _count(n: int) -> str:
+    return f"{n} subgoal" + ("" if n == 1 else "s")
+
+
 def main(argv: list[str] | None = None) -> int:
     args, executor, progress = parse_args(Args, argv, __doc__)
     s, base = fit_kwargs(args), {"seed": args.seed, "h": 1.5, "w": 1.5, "theta0": 0.0}
@@ -73,13 +77,13 @@ def main(argv: list[str] | None = None) -> int:
     for m in ("bnirl", "cbnirl"):
         r = done[f"semicircle_{m}"]
         subgoals = [leg["subgoal_position"] for leg in r["legs"]]
-        title = f"semicircle: {m}, {r['n_subgoals']} subgoals, DTW {r['dtw']:.0f}"
+        title = f"semicircle: {m}, {_count(r['n_subgoals'])}, DTW {r['dtw']:.0f}"
         panels.append({"world": circle, "reference": reference_path(circle), "path": r["path"],
                        "subgoals": subgoals, "method": m, "title": title})  # fmt: skip
         summary[f"semicircle_{m}"] = {"n_subgoals": r["n_subgoals"], "dtw": r["dtw"]}
     for m in ("bnirl", "cbnirl"):
         r, k = tested[m], done[f"passage_{m}"]["n_subgoals"]
-        title = f"new passage: {m}, {k} subgoals, DTW {r['dtw']:.0f}"
+        title = f"new passage: {m}, {_count(k)}, DTW {r['dtw']:.0f}"
         panels.append({"world": passage, "reference": reference_path(passage), "path": r["path"],
                        "subgoals": r["subgoals"], "method": m, "title": title})  # fmt: skip
         summary[f"passage_{m}"] = {"n_subgoals": k, "dtw": r["dtw"]}
