@@ -33,3 +33,7 @@ class DemoError(InputError):
 
 class RoadmapError(InputError):
     """A roadmap cannot be built as asked (e.g. start and goal cannot be connected)."""
+
+
+class PipeError(InputError):
+    """A pipe file or built-in pipe is invalid."""

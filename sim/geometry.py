@@ -12,17 +12,17 @@ class Nearest(NamedTuple):
     """Distance from each query point to a set of segments and where it is attained."""
 
     distance: np.ndarray  # (n,) Euclidean distance to the nearest segment
-    point: np.ndarray  # (n, 2) nearest point on the segments
+    point: np.ndarray  # (n, d) nearest point on the segments
     segment: np.ndarray  # (n,) index of the nearest segment
 
 
 def polyline_segments(polyline: np.ndarray) -> np.ndarray:
-    """Segments ``(P-1, 2, 2)`` of a ``(P, 2)`` polyline."""
+    """Segments ``(P-1, 2, d)`` of a ``(P, d)`` polyline."""
     return np.stack([polyline[:-1], polyline[1:]], axis=1)
 
 
 def nearest_on_segments(points: np.ndarray, segments: np.ndarray, chunk: int = 4096) -> Nearest:
-    """Nearest point on any of ``segments (m, 2, 2)`` for each of ``points (n, 2)``.
+    """Nearest point on any of ``segments (m, 2, d)`` for each of ``points (n, d)`` (any d).
 
     Chunked over points so memory stays at ``chunk * m`` floats.
     """
@@ -31,7 +31,7 @@ def nearest_on_segments(points: np.ndarray, segments: np.ndarray, chunk: int = 4
     ab = b - a
     ab2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
     dist = np.empty(len(points))
-    near = np.empty((len(points), 2))
+    near = np.empty((len(points), points.shape[1]))
     seg = np.empty(len(points), dtype=np.int64)
     for lo in range(0, len(points), chunk):
         p = points[lo : lo + chunk, None, :]
