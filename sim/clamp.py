@@ -1,0 +1,86 @@
+"""The clamp (a ring the pipe passes through) and its collision check against a pipe in MuJoCo.
+
+The ring lies in the plane normal to its axis: ``CLAMP_SEGMENTS`` capsules on a circle of
+``CLAMP_RADIUS`` (tube radius ``CLAMP_TUBE``), so a pipe of radius r passes through it with a
+clearance of ``CLAMP_RADIUS - CLAMP_TUBE - r`` (2 cm for the built-in pipes). The pipe is a
+chain of capsules along its centre line. :class:`ClampPipeScene` (the one mutable class of this
+scene) moves a free-floating clamp to tool poses and reports contacts.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from cbnirl.sim.pipes import Pipe
+
+CLAMP_RADIUS = 0.058
+CLAMP_TUBE = 0.008
+CLAMP_SEGMENTS = 16
+
+
+def clamp_geoms(prefix: str = "clamp") -> str:
+    """The ring's capsules, in a body whose z axis is the clamp axis."""
+    ang = np.linspace(0.0, 2 * np.pi, CLAMP_SEGMENTS + 1)
+    pts = CLAMP_RADIUS * np.stack([np.cos(ang), np.sin(ang), np.zeros_like(ang)], axis=1)
+    return "".join(
+        f'<geom name="{prefix}{i}" type="capsule" size="{CLAMP_TUBE}" contype="1" '
+        f'conaffinity="0" fromto="{" ".join(f"{v:.9g}" for v in (*a, *b))}" rgba="0.9 0.5 0.1 1"/>'
+        for i, (a, b) in enumerate(zip(pts[:-1], pts[1:], strict=True))
+    )
+
+
+def pipe_geoms(pipe: Pipe) -> str:
+    """The pipe as capsules along its centre line (round joints: the bends stay smooth)."""
+    line = pipe.centerline
+    return "".join(
+        f'<geom name="pipe{i}" type="capsule" size="{pipe.radius:.9g}" contype="0" '
+        f'conaffinity="1" fromto="{" ".join(f"{v:.9g}" for v in (*a, *b))}" rgba="0.5 0.5 0.55 1"/>'
+        for i, (a, b) in enumerate(zip(line[:-1], line[1:], strict=True))
+    )
+
+
+def clamp_pipe_mjcf(pipe: Pipe) -> str:
+    """A scene with the pipe and a free-floating clamp (a free joint, not a mocap body: MuJoCo
+    filters contacts between bodies welded to the world, and mocap bodies count as such)."""
+    return (
+        '<mujoco model="clamp_pipe"><worldbody>'
+        f"{pipe_geoms(pipe)}"
+        f'<body name="clamp"><freejoint/>{clamp_geoms()}</body>'
+        "</worldbody></mujoco>"
+    )
+
+
+def axis_quat(axis: np.ndarray) -> np.ndarray:
+    """A unit quaternion (w, x, y, z) turning +z onto ``axis`` (the roll about it is free:
+    the ring is symmetric)."""
+    u = np.asarray(axis, float) / np.linalg.norm(axis)
+    z = np.array([0.0, 0.0, 1.0])
+    c = float(np.dot(z, u))
+    if c < -1 + 1e-12:
+        return np.array([0.0, 1.0, 0.0, 0.0])
+    v = np.cross(z, u)
+    q = np.array([1.0 + c, *v])
+    return q / np.linalg.norm(q)
+
+
+class ClampPipeScene:
+    """Collision checks of clamp poses (position, axis) against one pipe."""
+
+    def __init__(self, pipe: Pipe) -> None:
+        self.pipe = pipe
+        self.model = mujoco.MjModel.from_xml_string(clamp_pipe_mjcf(pipe))
+        self.data = mujoco.MjData(self.model)
+
+    def in_collision(self, positions: np.ndarray, axes: np.ndarray) -> np.ndarray:
+        """``(n,)`` bool: does the clamp at each pose touch the pipe?"""
+        p = np.atleast_2d(np.asarray(positions, float))
+        u = np.atleast_2d(np.asarray(axes, float))
+        out = np.zeros(len(p), dtype=bool)
+        for i in range(len(p)):
+            self.data.qpos[:3] = p[i]
+            self.data.qpos[3:7] = axis_quat(u[i])
+            mujoco.mj_kinematics(self.model, self.data)
+            mujoco.mj_collision(self.model, self.data)
+            out[i] = self.data.ncon > 0
+        return out
