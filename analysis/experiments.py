@@ -17,11 +17,17 @@ from typing import Any
 import numpy as np
 
 from cbnirl.analysis.fitjob import fit_world
-from cbnirl.analysis.metrics import dtw, dtw_resampled
+from cbnirl.analysis.metrics import dtw_scores
 from cbnirl.analysis.predictjob import run_task
 from cbnirl.analysis.run import Run
 from cbnirl.inference.fit import FitConfig
-from cbnirl.inference.predict import PredictConfig, count_collisions, legs_to_dicts, rollout
+from cbnirl.inference.predict import (
+    PredictConfig,
+    count_collisions,
+    leg_counts,
+    legs_to_dicts,
+    rollout,
+)
 from cbnirl.inference.problem import ProblemConfig, prepare
 from cbnirl.inference.task import task_from_dict, task_to_dict
 from cbnirl.sim.builtins import semicircle, sinusoid
@@ -55,15 +61,6 @@ def _fit(world: World, method: str, eta: float, seed: int, sampler: dict) -> Run
         num_slots=sampler.get("truncation", 10),
     )
     return fit_world(world, None, problem_cfg, fit_cfg, progress=False)
-
-
-def _score(points: np.ndarray, reference: np.ndarray, prefix: str = "") -> dict[str, float]:
-    d, r = dtw(points, reference), dtw_resampled(points, reference)
-    return {
-        f"{prefix}dtw": d.total,
-        f"{prefix}dtw_per_point": d.per_point,
-        f"{prefix}dtw_resampled": r.total,
-    }
 
 
 def _model_trial(world, method, eta, seed, sampler) -> dict[str, Any]:
@@ -131,8 +128,8 @@ def semicircle_trial(
     else:
         raise ValueError(f"method: expected one of {MODEL_METHODS + BASELINES}, got {method!r}")
     ref = reference_path(world)
-    out.update(_score(np.asarray(out["path"]), ref))
-    out.update(_score(np.asarray(out["floor_path"]), ref, prefix="floor_"))
+    out.update(dtw_scores(np.asarray(out["path"]), ref))
+    out.update(dtw_scores(np.asarray(out["floor_path"]), ref, prefix="floor_"))
     return {"method": method, "eta": eta, "seed": seed, **out}
 
 
@@ -191,18 +188,16 @@ def passage_test(
     results = {}
     for label, task in tasks.items():
         pred = rollout(task, world, roadmap, PredictConfig(seed=seed))
-        legs = legs_to_dicts(pred)
         results[label] = {
-            **_score(pred.positions, ref),
+            **dtw_scores(pred.positions, ref),
             "reached_goal": pred.reached_goal,
             "collisions": pred.collisions,
             "steps": int(len(pred.visited) - 1),
-            "relaxed_legs": sum(leg["relaxed"] for leg in legs),
-            "dropped_constraints": sum(leg["dropped_constraint"] for leg in legs),
+            **leg_counts(pred),
         }
         if keep_paths:
             results[label]["path"] = pred.positions.tolist()
-            results[label]["subgoals"] = [leg["subgoal_position"] for leg in legs]
+            results[label]["subgoals"] = [leg["subgoal_position"] for leg in legs_to_dicts(pred)]
     return {
         "index": index,
         "params": {"h": h, "w": w, "theta0": theta0},

@@ -87,3 +87,13 @@ def dtw_resampled(path: np.ndarray, reference: np.ndarray) -> DTW:
 
     spacing = float(arc_length(b)[-1]) / max(len(b) - 1, 1)
     return dtw(resampled(path, spacing) if spacing > 0 else path, b)
+
+
+def dtw_scores(path: np.ndarray, reference: np.ndarray, prefix: str = "") -> dict[str, float]:
+    """``{prefix}dtw``, ``{prefix}dtw_per_point`` and ``{prefix}dtw_resampled`` of a path."""
+    d = dtw(path, reference)
+    return {
+        f"{prefix}dtw": d.total,
+        f"{prefix}dtw_per_point": d.per_point,
+        f"{prefix}dtw_resampled": dtw_resampled(path, reference).total,
+    }

@@ -11,10 +11,10 @@ from typing import Any
 import numpy as np
 
 from cbnirl.analysis.io import atomic_write_json, atomic_write_text
-from cbnirl.analysis.metrics import dtw, dtw_resampled
+from cbnirl.analysis.metrics import dtw_scores
 from cbnirl.analysis.provenance import provenance
 from cbnirl.analysis.run import Run
-from cbnirl.inference.predict import PredictConfig, Prediction, legs_to_dicts, predict
+from cbnirl.inference.predict import PredictConfig, Prediction, leg_counts, legs_to_dicts, predict
 from cbnirl.inference.task import LearnedTask, task_from_mode, task_to_dict
 from cbnirl.sim.demos import reference_path
 from cbnirl.sim.roadmap import RoadmapConfig
@@ -49,15 +49,12 @@ def prediction_metrics(world: World, pred: Prediction, n_subgoals: int) -> dict[
         "reached_goal": pred.reached_goal,
         "collisions": pred.collisions,
         "n_subgoals": n_subgoals,
-        "relaxed_legs": sum(1 for leg in legs_to_dicts(pred) if leg["relaxed"]),
-        "dropped_constraints": sum(1 for leg in legs_to_dicts(pred) if leg["dropped_constraint"]),
+        **leg_counts(pred),
         "dtw": None,
         "dtw_per_point": None,
     }
     if ref is not None:
-        d = dtw(pred.positions, ref)
-        out.update(dtw=d.total, dtw_per_point=d.per_point, dtw_reference_points=d.n_reference)
-        out["dtw_resampled"] = dtw_resampled(pred.positions, ref).total
+        out.update(dtw_scores(pred.positions, ref), dtw_reference_points=len(ref))
     return out
 
 

@@ -32,12 +32,11 @@ from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 import numpy as np
-import scipy.sparse as sp
 from scipy.sparse import csgraph
 
 from cbnirl.inference.task import LearnedPartition, LearnedTask
 from cbnirl.models.errors import ModelInputError
-from cbnirl.models.value_iteration import bfs_values, q_values, value_iteration
+from cbnirl.models.value_iteration import bfs_values, q_values, truncated_graph, value_iteration
 from cbnirl.sim.errors import InputError
 from cbnirl.sim.features import feature_names
 from cbnirl.sim.roadmap import Roadmap, RoadmapConfig, build_roadmap
@@ -119,23 +118,28 @@ def check_features(task: LearnedTask, names: tuple[str, ...], source: str) -> No
         )
 
 
+def _within(features: np.ndarray, part: LearnedPartition, about: np.ndarray, scale: float):
+    return np.all(np.abs(features[:, part.columns] - about) <= scale * part.zeta, axis=1)
+
+
 def band_mask(features: np.ndarray, part: LearnedPartition, scale: float) -> np.ndarray:
     """States inside the partition's band with zeta scaled by ``scale`` (all for no constraint)."""
     if part.columns.size == 0:
         return np.ones(len(features), dtype=bool)
-    dev = np.abs(features[:, part.columns] - part.mean)
-    return np.all(dev <= scale * part.zeta, axis=1)
+    return _within(features, part, part.mean, scale)
+
+
+def _leg_mask(roadmap: Roadmap, part: LearnedPartition, allowed, scale: float | None):
+    """Allowed states in the band at ``scale`` (``None``: the constraint dropped)."""
+    return allowed & band_mask(roadmap.features, part, scale) if scale else allowed.copy()
 
 
 def reachable(neighbors: np.ndarray, mask: np.ndarray, source: int) -> np.ndarray:
     """States reachable from ``source`` by edges into ``mask`` states, ``source`` included."""
-    n, a = neighbors.shape
-    src = np.repeat(np.arange(n), a)
-    dst = neighbors.ravel()
-    keep = mask[dst] & (dst != src)
-    graph = sp.csr_matrix((np.ones(keep.sum()), (src[keep], dst[keep])), shape=(n, n))
-    order = csgraph.breadth_first_order(graph, source, directed=True, return_predecessors=False)
-    out = np.zeros(n, dtype=bool)
+    order = csgraph.breadth_first_order(
+        truncated_graph(neighbors, mask), source, directed=True, return_predecessors=False
+    )
+    out = np.zeros(len(neighbors), dtype=bool)
     out[order] = True
     return out
 
@@ -164,7 +168,7 @@ def _map_subgoal(
     """
     fallback = None
     for scale in scales:
-        mask = allowed & (band_mask(roadmap.features, part, scale) if scale else True)
+        mask = _leg_mask(roadmap, part, allowed, scale)
         if not mask.any():
             continue
         reach = np.flatnonzero(reachable(roadmap.neighbors, mask, source) & mask)
@@ -192,8 +196,7 @@ def _leg_values(roadmap: Roadmap, mask: np.ndarray, goal: int, task: LearnedTask
 
 def centred_mask(features: np.ndarray, part: LearnedPartition, scale: float) -> np.ndarray:
     """States within ``scale x zeta`` of where the demonstration was in the band."""
-    centre = part.mean if part.centre is None else part.centre
-    return np.all(np.abs(features[:, part.columns] - centre) <= scale * part.zeta, axis=1)
+    return _within(features, part, part.band_centre, scale)
 
 
 def _plan_mask(
@@ -201,7 +204,7 @@ def _plan_mask(
 ) -> tuple[np.ndarray, float | None]:
     """The narrowest centred sub-band of the band (``scales`` ascending, the band itself last)
     that links ``source`` to ``goal``."""
-    band = allowed & band_mask(roadmap.features, part, band_scale)
+    band = _leg_mask(roadmap, part, allowed, band_scale)
     for scale in scales:
         mask = (
             band.copy()
@@ -218,8 +221,8 @@ def _plan_mask(
 
 def _tie_scores(roadmap: Roadmap, part: LearnedPartition, goal: int, constrained: bool):
     if constrained:
-        centre = part.mean if part.centre is None else part.centre
-        return np.sum(((roadmap.features[:, part.columns] - centre) / part.zeta) ** 2, axis=1)
+        dev = (roadmap.features[:, part.columns] - part.band_centre) / part.zeta
+        return np.sum(dev**2, axis=1)
     return np.linalg.norm(roadmap.states - roadmap.states[goal], axis=1)
 
 
@@ -243,7 +246,7 @@ def _map_leg(roadmap, part, allowed, source, cfg, target):
     scales = [1.0, *cfg.relax] if constrained else [None]
     if target is not None:
         for scale in scales:
-            mask = allowed & (band_mask(roadmap.features, part, scale) if scale else True)
+            mask = _leg_mask(roadmap, part, allowed, scale)
             mask[target] = True
             if reachable(roadmap.neighbors, mask, source)[target]:
                 return target, float("nan"), scale
@@ -376,3 +379,12 @@ def legs_to_dicts(pred: Prediction) -> list[dict[str, Any]]:
         d["dropped_constraint"] = leg.constrained and leg.band_scale is None
         out.append(d)
     return out
+
+
+def leg_counts(pred: Prediction) -> dict[str, int]:
+    """How many legs needed a widened band, and how many lost their constraint."""
+    legs = legs_to_dicts(pred)
+    return {
+        "relaxed_legs": sum(leg["relaxed"] for leg in legs),
+        "dropped_constraints": sum(leg["dropped_constraint"] for leg in legs),
+    }

@@ -27,6 +27,11 @@ class LearnedPartition(NamedTuple):
     # observations (clipped into the band); replays keep near it. None: the band's mean.
     centre: np.ndarray | None = None
 
+    @property
+    def band_centre(self) -> np.ndarray:
+        """Where replays keep to inside the band: ``centre``, or the band's mean."""
+        return self.mean if self.centre is None else self.centre
+
 
 class LearnedTask(NamedTuple):
     """The ordered partitions of a fitted demonstration, plus the MDP settings they assume.
@@ -43,7 +48,7 @@ class LearnedTask(NamedTuple):
     finish: LearnedPartition | None = None
 
 
-class Leg(NamedTuple):
+class ReplayLeg(NamedTuple):
     """One leg of a replay: a subgoal, the constraint row active on the way to it, and the
     observations that row comes from."""
 
@@ -62,7 +67,7 @@ def subgoal_positions(problem: Problem) -> np.ndarray:
     return np.asarray([first.get(int(s), len(obs)) for s in problem.subgoals], dtype=np.int64)
 
 
-def replay_legs(problem: Problem, mode: Mode) -> list[Leg]:
+def replay_legs(problem: Problem, mode: Mode) -> list[ReplayLeg]:
     """The mode's subgoals in the order the demonstration reaches them, each with the
     constraint that was active on the stretch of demonstration leading to it.
 
@@ -92,7 +97,7 @@ def replay_legs(problem: Problem, mode: Mode) -> list[Leg]:
             members = stretch[rows[mode.assignment[stretch]] == row]
         else:
             row, members = own, np.zeros(0, dtype=np.int64)
-        legs.append(Leg(int(g), row, members))
+        legs.append(ReplayLeg(int(g), row, members))
         start = max(start, int(pos[g]))
     return legs
 
@@ -150,16 +155,12 @@ def task_from_mode(problem: Problem, layout: ConstraintLayout, mode: Mode) -> Le
     )
 
 
-def _centre(p: LearnedPartition) -> np.ndarray:
-    return p.mean if p.centre is None else p.centre
-
-
 def _part_dict(names: tuple[str, ...], p: LearnedPartition) -> dict[str, Any]:
     return {
         "subgoal_features": dict(zip(names, p.subgoal_features.tolist(), strict=True)),
         "constraint": {
             names[c]: {"mean": float(m), "zeta": float(z), "centre": float(e)}
-            for c, m, z, e in zip(p.columns, p.mean, p.zeta, _centre(p), strict=True)
+            for c, m, z, e in zip(p.columns, p.mean, p.zeta, p.band_centre, strict=True)
         }
         or None,
     }

@@ -178,18 +178,26 @@ def hop_distances(neighbors: np.ndarray, mask: np.ndarray | None, goals: np.ndar
         (G, S) float64 hop counts, ``inf`` where the goal is unreachable.
     """
     neighbors = check_neighbors(neighbors)
-    num_states, num_actions = neighbors.shape
+    num_states = neighbors.shape[0]
     goals = _check_goals(goals, num_states)
-    mask = check_mask(mask, num_states)
+    # Reversed edges: a search from g then yields distances *to* g; duplicates are harmless
+    # because the search is unweighted.
+    graph = truncated_graph(neighbors, check_mask(mask, num_states), reverse=True)
+    return csgraph.shortest_path(graph, method="D", unweighted=True, indices=goals)
+
+
+def truncated_graph(neighbors: np.ndarray, mask: np.ndarray, reverse: bool = False):
+    """The moves of the constraint-truncated MDP (eq. 2) as a sparse ``(S, S)`` graph.
+
+    The edge ``s -> neighbors[s, b]`` exists when its target satisfies ``mask`` and differs from
+    ``s``; ``reverse`` flips every edge (for searches towards a goal).
+    """
+    num_states, num_actions = neighbors.shape
     src = np.repeat(np.arange(num_states), num_actions)
     dst = neighbors.ravel()
     keep = mask[dst] & (dst != src)
-    # Reversed edges: a search from g then yields distances *to* g; duplicates are harmless
-    # because the search is unweighted.
-    graph = sp.csr_matrix(
-        (np.ones(keep.sum()), (dst[keep], src[keep])), shape=(num_states, num_states)
-    )
-    return csgraph.shortest_path(graph, method="D", unweighted=True, indices=goals)
+    rows, cols = (dst[keep], src[keep]) if reverse else (src[keep], dst[keep])
+    return sp.csr_matrix((np.ones(keep.sum()), (rows, cols)), shape=(num_states, num_states))
 
 
 def bfs_values(
