@@ -12,6 +12,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from cbnirl.analysis.cli_arm import ArmUsageError, add_arm_parser, cmd_arm
 from cbnirl.analysis.cli_predict import PredictUsageError, add_predict_parser, cmd_predict
 from cbnirl.analysis.errors import RunError, SweepError
 from cbnirl.models.errors import ModelInputError
@@ -119,6 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
     _precompute_parser(sub)
     _fit_parser(sub)
     add_predict_parser(sub)
+    add_arm_parser(sub)
     return parser
 
 
@@ -290,13 +292,27 @@ COMMANDS = {
 }
 
 
+def _command(args: argparse.Namespace):
+    if args.cmd == "arm":
+        return cmd_arm
+    return COMMANDS[(args.cmd, getattr(args, "world_cmd", None))]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``cbnirl``; returns the exit code."""
     args = build_parser().parse_args(argv)
-    command = COMMANDS[(args.cmd, getattr(args, "world_cmd", None))]
+    command = _command(args)
     try:
         return command(args)
-    except (InputError, ModelInputError, CliError, RunError, PredictUsageError, SweepError) as exc:
+    except (
+        InputError,
+        ModelInputError,
+        CliError,
+        RunError,
+        PredictUsageError,
+        SweepError,
+        ArmUsageError,
+    ) as exc:
         print(f"cbnirl: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
     except FileExistsError as exc:

@@ -8,24 +8,31 @@ import numpy as np
 
 from cbnirl.analysis.provenance import provenance
 from cbnirl.analysis.run import Run
+from cbnirl.inference.arm_problem import prepare_pipe
 from cbnirl.inference.fit import FitConfig, fit
 from cbnirl.inference.problem import ProblemConfig, prepare
 from cbnirl.models.qtables import precompute_qtables
 from cbnirl.models.variants import get_variant
+from cbnirl.sim.pipe_world import PipeWorld
 from cbnirl.sim.worlds import World
 
 
 def fit_world(
-    world: World,
+    world: World | PipeWorld,
     demo_path: np.ndarray | None,
     problem_cfg: ProblemConfig,
     fit_cfg: FitConfig,
     progress: bool = True,
 ) -> Run:
-    """Roadmap, projection, Q* tables of the variant's constraint family, then the sampler."""
+    """Roadmap, projection, Q* tables of the variant's constraint family, then the sampler.
+
+    ``world`` is a 2D world or a pipe world (tool poses; ``problem_cfg`` then holds a
+    :class:`~cbnirl.sim.tool_roadmap.ToolRoadmapConfig`).
+    """
     fit_cfg.validate()
     variant = get_variant(fit_cfg.method)
-    prep = prepare(world, demo_path, problem_cfg, progress=progress)
+    prepare_fn = prepare_pipe if world.kind == "pipe" else prepare
+    prep = prepare_fn(world, demo_path, problem_cfg, progress=progress)
     t0 = time.perf_counter()
     qt = precompute_qtables(prep.problem, progress=progress, family=variant.family)
     q_seconds = time.perf_counter() - t0

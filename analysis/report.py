@@ -11,6 +11,8 @@ import html
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 import xarray as xr
 
 from cbnirl.analysis.diagnostics import DIAGNOSED
@@ -68,9 +70,15 @@ def constraint_text(part: dict[str, Any]) -> str:
 
 
 def position_text(part: dict[str, Any]) -> str:
-    """A mode subgoal's position and roadmap state."""
-    x, y = part["subgoal_position"]
-    return f"({format_number(x)}, {format_number(y)}), state {part['subgoal_state']}"
+    """A mode subgoal's position (a tool pose: centre and axis) and roadmap state."""
+    pos = part["subgoal_position"]
+    if len(pos) == 6:  # tool pose [x, y, z, w u]: show the centre and the unit axis
+        u = np.asarray(pos[3:]) / max(float(np.linalg.norm(pos[3:])), 1e-300)
+        centre = ", ".join(format_number(v) for v in pos[:3])
+        axis = ", ".join(f"{v:.2f}" for v in u)
+        return f"centre ({centre}) m, axis ({axis}), state {part['subgoal_state']}"
+    coords = ", ".join(format_number(v) for v in pos)
+    return f"({coords}), state {part['subgoal_state']}"
 
 
 def observations_text(part: dict[str, Any]) -> str:

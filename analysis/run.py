@@ -18,6 +18,7 @@ from cbnirl.inference.fit import FitConfig, FitResult
 from cbnirl.inference.posterior import derived, posterior_mode
 from cbnirl.models.layout import ConstraintLayout
 from cbnirl.models.problem import Problem
+from cbnirl.sim.pipe_world import PipeWorld, pipe_world_from_dict
 from cbnirl.sim.worlds import World, world_from_dict
 
 FORMAT = "cbnirl-run/1"
@@ -43,7 +44,7 @@ PROBLEM_DIMS = {
 class Run:
     """Everything a report needs: the world, the problem, the posterior and the settings."""
 
-    world: World
+    world: World | PipeWorld
     problem: Problem
     demo_path: np.ndarray  # (T, 2) continuous demonstration
     visited: np.ndarray  # (N + 1,) projected state path
@@ -158,6 +159,13 @@ def save_run(run: Run, out: str | Path, force: bool = False, report=None) -> Pat
     return Path(out)
 
 
+def world_from_config(data: dict[str, Any]) -> World | PipeWorld:
+    """The world of a run's config: a 2D world or a pipe world."""
+    if isinstance(data, dict) and data.get("type") == "pipe":
+        return pipe_world_from_dict(data, "run config")
+    return world_from_dict(data, "run config")
+
+
 def _const(tree: xr.DataTree, name: str) -> np.ndarray:
     return np.asarray(tree["constant_data"][name].values)
 
@@ -229,7 +237,7 @@ def _rebuild(tree: xr.DataTree) -> Run:
         float(json.loads(tree.attrs["seconds"]).get("sampling", 0.0)),
     )
     return Run(
-        world=world_from_dict(config["world"], "run config"),
+        world=world_from_config(config["world"]),
         problem=problem,
         demo_path=_const(tree, "demo_path"),
         visited=_const(tree, "visited"),

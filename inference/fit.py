@@ -16,6 +16,7 @@ from cbnirl.inference.kernel import BlockedGibbs
 from cbnirl.inference.posterior import Derived, Mode, derived, posterior_mode
 from cbnirl.models.errors import ModelInputError
 from cbnirl.models.layout import constraint_layout
+from cbnirl.models.mdp import observed_transition_logp
 from cbnirl.models.model import Hyper, ModelData
 from cbnirl.models.problem import Problem
 from cbnirl.models.qtables import QTables
@@ -92,11 +93,19 @@ def model_inputs(problem: Problem, qtables: QTables, cfg: FitConfig) -> tuple[Mo
             f"method: variant {variant.name!r} needs Q tables of family {variant.family!r}, "
             f"these are {layout.family!r}"
         )
-    q_obs = qtables.q_obs
+    q_obs, masks = qtables.q_obs, qtables.masks
     table = layout.table
     if variant.family == "none":
-        q_obs, table = q_obs[:1], np.zeros((1, 1), np.int32)
-    data = ModelData(jnp.asarray(q_obs), jnp.asarray(problem.obs_actions), jnp.asarray(table))
+        q_obs, masks, table = q_obs[:1], masks[:1], np.zeros((1, 1), np.int32)
+    moves = observed_transition_logp(
+        problem.neighbors, problem.obs_states, problem.obs_actions, problem.p_success, masks
+    )
+    data = ModelData(
+        jnp.asarray(q_obs),
+        jnp.asarray(problem.obs_actions),
+        jnp.asarray(table),
+        jnp.asarray(moves),
+    )
     hyper = Hyper(cfg.alpha, cfg.eta, cfg.rho, int(cfg.num_slots), variant.discount)
     return data, hyper
 

@@ -97,10 +97,14 @@ def make_config(data: ModelData, hyper: Hyper) -> GibbsConfig:
 
 
 def loglik_table(data: ModelData, alpha: float) -> jnp.ndarray:
-    """``L[c, g, i] = log softmax(alpha Q*(s_i, .; g, c))[a_i]``, shape ``(C, G, N)``."""
+    """``L[c, g, i] = log softmax(alpha Q*(s_i, .; g, c))[a_i] + log T_c(s'_i | s_i, a_i)``,
+    shape ``(C, G, N)`` (the second term where ``data.log_trans`` is given)."""
     logp = jax.nn.log_softmax(alpha * jnp.asarray(data.q_obs, jnp.float32), axis=-1)
     n_obs = logp.shape[2]
-    return logp[:, :, jnp.arange(n_obs), jnp.asarray(data.actions)]
+    out = logp[:, :, jnp.arange(n_obs), jnp.asarray(data.actions)]
+    if data.log_trans is not None:
+        out = out + jnp.asarray(data.log_trans, jnp.float32)[:, None, :]
+    return out
 
 
 def sweep_arrays(loglik: jnp.ndarray, table: jnp.ndarray, cfg: GibbsConfig) -> SweepArrays:

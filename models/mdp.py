@@ -247,3 +247,52 @@ def constraint_masks(problem: Problem) -> np.ndarray:
         for center in np.asarray(problem.feature_grid):
             rows.append(constraint_mask(problem.features, cand, center, problem.zeta))
     return np.stack(rows)
+
+
+# An observed move out of a constraint's band is impossible under the truncated dynamics
+# (probability 0). A finite floor keeps chains started from the prior finite (and float32 sums
+# exact enough); e^-100 is a leak no partition can pay for: an observation's policy term is a
+# few nats (alpha times about one hop of Q).
+LOG_VIOLATION = -100.0
+
+
+def observed_transition_logp(
+    neighbors: np.ndarray,
+    obs_states: np.ndarray,
+    obs_actions: np.ndarray,
+    p: float,
+    masks: np.ndarray,
+) -> np.ndarray:
+    """``log T_c(s'_i | s_i, a_i)`` of every observed move under every constraint row.
+
+    The policy term of the likelihood scores the *chosen* action; this one scores the *outcome*
+    the demonstration shows, ``s'_i = neighbors[s_i, a_i]``. Under eq. (2) a move into a state
+    outside the band has probability 0 (floored at :data:`LOG_VIOLATION`); without it a
+    constrained partition explains observations far outside its band at ``1 / A`` each (every
+    action there is a stay), which is no explanation at all.
+
+    Parameters
+    ----------
+    neighbors : (S, A) int neighbour table.
+    obs_states, obs_actions : (N,) observed states and actions.
+    p : success probability of the intended move.
+    masks : (C, S) bool, the band of every row (row 0 all True).
+
+    Returns
+    -------
+    numpy.ndarray
+        (C, N) float32.
+    """
+    full = check_neighbors(neighbors)
+    s_obs = np.asarray(obs_states)
+    nb = full[s_obs]  # (N, A)
+    a = np.asarray(obs_actions)
+    target = nb[np.arange(len(a)), a]
+    same = nb == target[:, None]  # columns landing where the demonstration went
+    out = np.empty((len(masks), len(a)), np.float32)
+    for c, mask in enumerate(np.asarray(masks, bool)):
+        rows = TransitionRows(*(f[s_obs] for f in transition_rows(full, p, mask)))
+        weights = column_weights(rows)[np.arange(len(a)), a]  # (N, A)
+        prob = (weights * same).sum(axis=1)
+        out[c] = np.where(prob > 0, np.log(np.maximum(prob, 1e-300)), LOG_VIOLATION)
+    return np.maximum(out, LOG_VIOLATION)

@@ -8,6 +8,8 @@ For N observed state-action pairs (s_i, a_i)::
         c_j ~ Bernoulli(rho)^n_switches                    constraint switch(es)
         m_j ~ Uniform{0..M-1}                              constraint mean index into F
     a_i ~ Categorical(softmax(alpha * Q*(s_i, . ; g_{z_i}, row(c_{z_i}, m_{z_i}))))
+    s'_i ~ T_row(. | s_i, a_i)                             the observed move, under the
+                                                           partition's truncated dynamics
 
 ``row(c, m)`` is the Q-table row of the constraint (:mod:`cbnirl.models.layout`); pattern 0 is
 "no constraint". BN-IRL has no switches (every partition unconstrained).
@@ -30,6 +32,9 @@ class ModelData(NamedTuple):
     q_obs: jnp.ndarray  # (C, G, N, A) Q* at the observed states, for every constraint row
     actions: jnp.ndarray  # (N,) observed action indices
     table: jnp.ndarray  # (2**n_switches, M) Q-table row of each (switch pattern, mean index)
+    # (C, N) log T_c(s'_i | s_i, a_i) of the observed moves (models.mdp.observed_transition_logp);
+    # None: the policy term only (moves leaving a band are not penalised).
+    log_trans: jnp.ndarray | None = None
 
 
 class Hyper(NamedTuple):
@@ -63,7 +68,7 @@ def cbnirl_model(data: ModelData, hyper: Hyper = DEFAULT_HYPER) -> None:
 
     With ``data.table`` of shape ``(1, M)`` (no switches) this is BN-IRL.
     """
-    q_obs, actions, table = data
+    q_obs, actions, table, log_trans = data
     n_rows, n_goals, n_obs, _ = q_obs.shape
     n_patterns, n_grid = table.shape
     n_switches = n_patterns.bit_length() - 1
@@ -81,3 +86,5 @@ def cbnirl_model(data: ModelData, hyper: Hyper = DEFAULT_HYPER) -> None:
     logits = hyper.alpha * q_obs[row[z], g[z], jnp.arange(n_obs)]
     with numpyro.plate("obs", n_obs):
         numpyro.sample("a", dist.Categorical(logits=logits), obs=actions)
+    if log_trans is not None:
+        numpyro.factor("moves", log_trans[row[z], jnp.arange(n_obs)].sum())

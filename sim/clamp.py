@@ -19,14 +19,19 @@ CLAMP_TUBE = 0.008
 CLAMP_SEGMENTS = 16
 
 
-def clamp_geoms(prefix: str = "clamp") -> str:
-    """The ring's capsules, in a body whose z axis is the clamp axis."""
+def ring_segments() -> np.ndarray:
+    """The ring's capsule end points ``(CLAMP_SEGMENTS, 2, 3)`` in the clamp frame (z = axis)."""
     ang = np.linspace(0.0, 2 * np.pi, CLAMP_SEGMENTS + 1)
     pts = CLAMP_RADIUS * np.stack([np.cos(ang), np.sin(ang), np.zeros_like(ang)], axis=1)
+    return np.stack([pts[:-1], pts[1:]], axis=1)
+
+
+def clamp_geoms(prefix: str = "clamp") -> str:
+    """The ring's capsules, in a body whose z axis is the clamp axis."""
     return "".join(
         f'<geom name="{prefix}{i}" type="capsule" size="{CLAMP_TUBE}" contype="1" '
         f'conaffinity="0" fromto="{" ".join(f"{v:.9g}" for v in (*a, *b))}" rgba="0.9 0.5 0.1 1"/>'
-        for i, (a, b) in enumerate(zip(pts[:-1], pts[1:], strict=True))
+        for i, (a, b) in enumerate(ring_segments())
     )
 
 

@@ -113,22 +113,13 @@ def _read_csv(path: Path) -> np.ndarray:
     return np.asarray(data, dtype=float).reshape(-1, len(header))
 
 
-def load_demo(path: str | Path, dim: int = 2, world: World | None = None) -> np.ndarray:
-    """Read a demonstration from CSV (header ``x,y[,...]``) or ``.npy`` of shape ``(T, d)``.
-
-    Parameters
-    ----------
-    path : str or Path
-        The file.
-    dim : int
-        Expected dimension ``d``.
-    world : World, optional
-        When given, every point must lie within its bounds.
+def read_demo_array(path: str | Path) -> np.ndarray:
+    """The numbers of a demonstration file: CSV (header ``x,y[,...]``) or ``.npy``, as floats.
 
     Raises
     ------
     DemoError
-        Naming the file and what is wrong.
+        If the file is missing, unreadable, not numeric, or holds NaN or infinite values.
     """
     path = Path(path)
     source = str(path)
@@ -149,13 +140,36 @@ def load_demo(path: str | Path, dim: int = 2, world: World | None = None) -> np.
             raise DemoError(source, "<file>", "not a UTF-8 text file") from None
     else:
         raise DemoError(source, "<file>", "expected a .csv or .npy file")
+    if demo.ndim == 2:
+        bad = ~np.isfinite(demo).all(axis=1)
+        if bad.any():
+            raise DemoError(source, f"row {int(np.argmax(bad))}", "NaN or infinite value")
+    return demo
+
+
+def load_demo(path: str | Path, dim: int = 2, world: World | None = None) -> np.ndarray:
+    """Read a demonstration from CSV (header ``x,y[,...]``) or ``.npy`` of shape ``(T, d)``.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    dim : int
+        Expected dimension ``d``.
+    world : World, optional
+        When given, every point must lie within its bounds.
+
+    Raises
+    ------
+    DemoError
+        Naming the file and what is wrong.
+    """
+    source = str(path)
+    demo = read_demo_array(path)
     if demo.ndim != 2 or demo.shape[1] != dim:
         raise DemoError(source, "<shape>", f"expected shape (T, {dim}), got {demo.shape}")
     if len(demo) < 2:
         raise DemoError(source, "<shape>", f"expected at least 2 points, got {len(demo)}")
-    bad = ~np.isfinite(demo).all(axis=1)
-    if bad.any():
-        raise DemoError(source, f"row {int(np.argmax(bad))}", "NaN or infinite value")
     if world is not None and not world.in_bounds(demo).all():
         row = int(np.argmax(~world.in_bounds(demo)))
         raise DemoError(

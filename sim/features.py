@@ -1,5 +1,7 @@
 """Coordinate-free state features (paper Sec. 3-4), one set per world type.
 
+Pipe worlds (tool poses; :class:`~cbnirl.sim.pipe_world.PipeWorld`) compute their own.
+
 ``walls`` worlds (the semicircle): distances to goal and start over |goal - start|; for each wall,
 distances to its start, middle (by arc length) and end points over the wall's diameter (the largest
 distance between two of its points), the minimum distance to the wall over its radius (half the
@@ -21,6 +23,8 @@ from cbnirl.sim.worlds import World
 
 def feature_names(world: World) -> tuple[str, ...]:
     """Names of the features :func:`features` returns for this world, in column order."""
+    if world.kind == "pipe":  # a PipeWorld (cbnirl.sim.pipe_world) computes its own
+        return tuple(world.feature_names)
     if world.kind == "passage":
         return (
             "wall_ratio",
@@ -78,6 +82,8 @@ def _passage_features(world: World, points: np.ndarray) -> np.ndarray:
 def features(world: World, points: np.ndarray) -> np.ndarray:
     """Feature matrix ``(n, K)`` of ``points (n, 2)``; columns as :func:`feature_names`."""
     points = np.atleast_2d(np.asarray(points, dtype=float))
+    if world.kind == "pipe":
+        return world.features(points)
     if world.kind == "passage":
         return _passage_features(world, points)
     return _walls_features(world, points)

@@ -72,3 +72,30 @@ class ArmKinematics:
         """Geometric Jacobians ``(B, 6, 6)`` of the flange origin: rows (v, omega)."""
         q = torch.as_tensor(q, dtype=torch.float64).reshape(-1, 6)
         return self.chain.jacobian(q, locations=self.offset[:3, 3].expand(q.shape[0], 3))
+
+    def tool_jacobian(
+        self, q: np.ndarray | torch.Tensor, tool: np.ndarray | torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Jacobians and poses of a frame rigidly fixed to the flange, from one FK pass.
+
+        Parameters
+        ----------
+        q : array (B, 6)
+            Joint angles.
+        tool : array (4, 4)
+            The tool frame's pose in the flange frame.
+
+        Returns
+        -------
+        jacobian : tensor (B, 6, 6)
+            Geometric Jacobians of the tool frame's origin, rows (v, omega), base frame.
+        pose : tensor (B, 4, 4)
+            The tool frame's poses in the base frame.
+        """
+        import pytorch_kinematics.transforms as tf
+
+        q = torch.as_tensor(q, dtype=torch.float64).reshape(-1, 6)
+        tool = torch.as_tensor(tool, dtype=torch.float64)
+        # The chain ends at the flange's body: the tool is the flange offset composed with it.
+        offset = tf.Transform3d(matrix=self.offset @ tool, dtype=torch.float64)
+        return self.chain.jacobian(q, locations=offset, ret_eef_pose=True)

@@ -41,11 +41,17 @@ def _densify(path: np.ndarray, spacing: float) -> np.ndarray:
 
 
 def _layered_graph(
-    states: np.ndarray, nb: np.ndarray, ref: np.ndarray, radius: float, weight: float
+    states: np.ndarray,
+    nb: np.ndarray,
+    ref: np.ndarray,
+    radius: float,
+    weight: float,
+    allowed: np.ndarray,
 ) -> tuple[csr_matrix, list[np.ndarray], np.ndarray]:
-    """Sparse graph over (layer t, state v) nodes with v within ``radius`` of ``ref[t]``."""
+    """Sparse graph over (layer t, state v) nodes with allowed v within ``radius`` of ``ref[t]``."""
     members = cKDTree(states).query_ball_point(ref, r=radius)
     layers = [np.asarray(sorted(m), dtype=np.int64) for m in members]
+    layers = [m[allowed[m]] for m in layers]
     offsets = np.concatenate([[0], np.cumsum([len(m) for m in layers])])
     n_states = len(states)
     rows, cols, costs = [], [], []
@@ -122,6 +128,7 @@ def project_demo(
     weight: float = 0.3,
     radius: float | None = None,
     source: str = "demo",
+    allowed: np.ndarray | None = None,
 ) -> Demonstration:
     """Project ``path (T, 2)`` onto ``roadmap``, giving the observed state-action pairs.
 
@@ -137,6 +144,9 @@ def project_demo(
         the corridor does not link the demonstration's ends.
     source : str
         Name used in error messages.
+    allowed : (S,) bool, optional
+        States the projection may use (e.g. the collision-free ones, for a demonstration that
+        touched nothing); default all.
 
     Raises
     ------
@@ -146,16 +156,18 @@ def project_demo(
     if not 0.0 <= weight <= 1.0:
         raise RoadmapError(source, "weight", f"expected a number in [0, 1], got {weight}")
     states, nb = roadmap.states, roadmap.neighbors
+    ok = np.ones(len(states), bool) if allowed is None else np.asarray(allowed, bool)
     edge = np.linalg.norm(states[nb] - states[:, None], axis=-1)
     radius = 1.5 * float(edge.max()) if radius is None else float(radius)
     ref = _densify(np.asarray(path, float), 0.25 * float(np.median(edge[edge > 0])))
     # Arc length along ``path`` itself (the resampled points lie on it, evenly spaced), not along
     # the resampled polyline, which cuts corners and would fall behind at every bend.
     ref_s = np.linspace(0.0, arc_length(np.asarray(path, float))[-1], len(ref))
-    first = int(cKDTree(states).query(ref[0])[1])
-    last = int(cKDTree(states).query(ref[-1])[1])
+    usable = np.flatnonzero(ok)
+    tree = cKDTree(states[usable])
+    first, last = (int(usable[tree.query(ref[j])[1]]) for j in (0, -1))
     for _ in range(3):
-        graph, layers, offsets = _layered_graph(states, nb, ref, radius, weight)
+        graph, layers, offsets = _layered_graph(states, nb, ref, radius, weight, ok)
         src = np.searchsorted(layers[0], first)
         dst = np.searchsorted(layers[-1], last)
         ok = len(layers[0]) and len(layers[-1])

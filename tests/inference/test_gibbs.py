@@ -21,6 +21,7 @@ from cbnirl.inference.gibbs import (
 )
 from cbnirl.inference.kernel import BlockedGibbs
 from cbnirl.models.layout import constraint_layout
+from cbnirl.models.mdp import LOG_VIOLATION
 from cbnirl.models.model import Hyper, ModelData, cbnirl_model
 
 FAMILIES = {
@@ -44,8 +45,14 @@ def _problem(
     rng = np.random.default_rng(seed)
     layout = constraint_layout(2, n_grid, family)
     q = rng.random((layout.n_rows, n_goals, n_obs, 4)).astype(np.float32)
+    # Observed moves: most allowed (log T = 0 or a stochastic share), some out of their band.
+    moves = np.log(rng.uniform(0.5, 1.0, (layout.n_rows, n_obs))).astype(np.float32)
+    moves[1:][rng.random((layout.n_rows - 1, n_obs)) < 0.2] = LOG_VIOLATION
     data = ModelData(
-        jnp.asarray(q), jnp.asarray(rng.integers(0, 4, n_obs)), jnp.asarray(layout.table)
+        jnp.asarray(q),
+        jnp.asarray(rng.integers(0, 4, n_obs)),
+        jnp.asarray(layout.table),
+        jnp.asarray(moves),
     )
     hyper = Hyper(alpha=alpha, eta=0.8, rho=0.4, num_slots=num_slots, discount=discount)
     return data, hyper, rng

@@ -1,0 +1,175 @@
+"""Prediction on a pipe: a saved run's task replayed on a new pipe's tool-pose roadmap.
+
+The learned subgoals are mapped by their (coordinate-free) pipe features, each leg runs in its
+partition's band, exactly as in 2D (:mod:`cbnirl.inference.predict`); what differs is the
+roadmap (5D tool poses) and what counts as success: the clamp ends at the far end, touched the
+pipe nowhere (visited poses and densely interpolated moves, MuJoCo contacts) and stayed
+threaded on it (centre within the ring's clearance) wherever it was along it.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cbnirl.analysis.io import atomic_write_json, atomic_write_text
+from cbnirl.analysis.predictjob import run_task
+from cbnirl.analysis.provenance import provenance
+from cbnirl.analysis.run import Run
+from cbnirl.inference.predict import (
+    PredictConfig,
+    Prediction,
+    band_mask,
+    check_features,
+    leg_counts,
+    legs_to_dicts,
+    rollout,
+)
+from cbnirl.inference.task import LearnedTask
+from cbnirl.sim.clamp import CLAMP_RADIUS, CLAMP_TUBE
+from cbnirl.sim.pipe_world import TOOL_FEATURES, PipeWorld
+from cbnirl.sim.tool_roadmap import ToolRoadmapConfig, build_tool_roadmap
+from cbnirl.sim.tool_space import split
+
+POSE_HEADER = ("x", "y", "z", "ux", "uy", "uz")
+
+
+def pipe_predict_config(run: Run, seed: int = 0, **overrides: Any) -> PredictConfig:
+    """Prediction settings of a pipe run: its tool-roadmap settings, seeded by ``seed``."""
+    rm = dict(run.config["problem"]["roadmap"])
+    rm["seed"] = seed
+    rm.update({k[8:]: overrides.pop(k) for k in list(overrides) if k.startswith("roadmap_")})
+    return PredictConfig(seed=seed, roadmap=ToolRoadmapConfig(**rm), **overrides)
+
+
+def predict_pipe(
+    task: LearnedTask, world: PipeWorld, cfg: PredictConfig, progress: bool = False
+) -> Prediction:
+    """Build the pipe world's tool-pose roadmap (seeded by ``cfg.seed``) and replay ``task``."""
+    cfg.validate()
+    check_features(task, TOOL_FEATURES, world.source)
+    t0 = time.perf_counter()
+    rm_cfg = dataclasses.replace(cfg.roadmap, seed=cfg.seed)
+    roadmap = build_tool_roadmap(world, rm_cfg, progress=progress)
+    built = time.perf_counter() - t0
+    pred, repaired = lazy_rollout(task, world, roadmap, cfg)
+    return pred._replace(seconds={"roadmap": built, **pred.seconds, "repaired_edges": repaired})
+
+
+MAX_REPAIRS = 50
+
+
+def lazy_rollout(task: LearnedTask, world: PipeWorld, roadmap, cfg: PredictConfig):
+    """Roll out, and while a move of the path sweeps the clamp through the pipe, remove that
+    action and roll out again (lazy PRM): the swept check costs ~10 collision queries per edge,
+    so checking only the edges a path uses is far cheaper than checking all 60k.
+
+    Returns the prediction and the number of actions removed.
+    """
+    nb = roadmap.neighbors.copy()
+    removed = 0
+    for _ in range(MAX_REPAIRS):
+        pred = rollout(task, world, roadmap._replace(neighbors=nb), cfg)
+        a, b = pred.visited[:-1], pred.visited[1:]
+        hit = np.flatnonzero(world.blocked(roadmap.states[a], roadmap.states[b]))
+        if len(hit) == 0:
+            break
+        for i in hit:  # the move a -> b is not an action any more (its slot stays put)
+            nb[a[i]][nb[a[i]] == b[i]] = a[i]
+        removed += len(hit)
+    return pred, removed
+
+
+def leg_of_step(pred: Prediction) -> np.ndarray:
+    """``(T - 1,)`` index of the leg that made each move."""
+    return np.repeat(np.arange(len(pred.legs)), [leg.steps for leg in pred.legs])
+
+
+def constraint_violations(task: LearnedTask, pred: Prediction) -> int:
+    """Moves that end outside their leg's learned band (at the learned zeta)."""
+    feats = pred.roadmap.features[pred.visited[1:]]
+    legs = leg_of_step(pred)[: len(feats)]
+    count = 0
+    for j, leg in enumerate(pred.legs):
+        part = task.finish if leg.finish else task.partitions[j]
+        if part.columns.size == 0:
+            continue
+        sel = legs == j
+        count += int((~band_mask(feats[sel], part, 1.0)).sum())
+    return count
+
+
+def pipe_metrics(world: PipeWorld, task: LearnedTask, pred: Prediction) -> dict[str, Any]:
+    """Success and its parts: far end reached, collisions, threading, constraint violations."""
+    f = pred.roadmap.features[pred.visited]
+    # Threaded: from the last pose before the opening (progress 0) on, the clamp's centre stays
+    # within the ring's inner radius of the centre line; a path that never passes the opening is
+    # measured from its start.
+    before = np.flatnonzero(f[:, 0] <= 0.0)
+    along = np.zeros(len(f), bool)
+    along[(before[-1] if len(before) else 0) :] = True
+    along &= f[:, 0] < 1.0
+    inner = CLAMP_RADIUS - CLAMP_TUBE  # the pipe passes through the ring: centre within it
+    max_align = float(f[along, 2].max()) if along.any() else 0.0
+    max_orient = float(f[along, 3].max()) if along.any() else 0.0
+    threaded = bool(max_align < inner)
+    reached = bool(pred.reached_goal)
+    return {
+        "steps": int(len(pred.visited) - 1),
+        "reached_far_end": reached,
+        "final_progress": float(f[-1, 0]),
+        "collisions": int(pred.collisions),
+        "constraint_violations": constraint_violations(task, pred),
+        "threaded": threaded,
+        "max_centre_alignment": max_align,
+        "max_relative_orientation": max_orient,
+        "success": bool(reached and pred.collisions == 0 and threaded),
+        "n_subgoals": len(task.partitions),
+        **leg_counts(pred),
+    }
+
+
+def predict_pipe_run(
+    run: Run, world: PipeWorld, cfg: PredictConfig, progress: bool = False
+) -> tuple[LearnedTask, Prediction, dict[str, Any]]:
+    """Replay a pipe run's task on ``world``: the task, the prediction and its metrics."""
+    task = run_task(run)
+    pred = predict_pipe(task, world, cfg, progress=progress)
+    return task, pred, pipe_metrics(world, task, pred)
+
+
+def poses_csv(states: np.ndarray, weight: float) -> str:
+    """CSV text with the header ``x,y,z,ux,uy,uz``, one row per pose (unit axes)."""
+    p, u = split(states, weight)
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(POSE_HEADER)
+    writer.writerows([[repr(float(v)) for v in row] for row in np.hstack([p, u])])
+    return buf.getvalue()
+
+
+def write_pipe_prediction(
+    out: str | Path, run_dir: str | Path, world: PipeWorld, pred: Prediction, metrics, cfg
+) -> tuple[Path, Path]:
+    """The pose CSV and, beside it, a JSON record (metrics, legs, config, provenance)."""
+    out = Path(out)
+    record_path = out.with_suffix(".json")
+    config = {"run": str(run_dir), "world": world.to_dict(), "predict": dataclasses.asdict(cfg)}
+    atomic_write_text(out, poses_csv(pred.positions, world.weight))
+    atomic_write_json(
+        record_path,
+        {
+            "metrics": metrics,
+            "legs": legs_to_dicts(pred),
+            "seconds": pred.seconds,
+            "config": config,
+            "provenance": provenance(config, cfg.seed),
+        },
+    )
+    return out, record_path

@@ -1,0 +1,190 @@
+"""A clamp-passing world: one pipe and a start pose of the clamp, in the 5D tool-pose space.
+
+It answers what the learning and prediction layers ask of a 2D world (``kind``, ``name``,
+``source``, ``start``, ``goal``, ``in_collision``, ``blocked``, ``to_dict``), so the projection,
+the problem assembly and the replay run unchanged on tool poses (:mod:`cbnirl.sim.tool_space`).
+The task: bring the clamp to the pipe's opening, align it with the pipe, slide it co-axially to
+the far end (the goal) without touching the pipe.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+
+from cbnirl.sim.errors import PipeError
+from cbnirl.sim.pipes import PIPE_FEATURES, Pipe, load_pipe, pipe_features, pipe_from_dict
+from cbnirl.sim.tool_space import ORIENTATION_WEIGHT, embed, interpolate, split, unit
+
+TOOL_FEATURES = (*PIPE_FEATURES, "collision")
+# The default start sits beside the pipe, past its opening, with the clamp turned across it:
+# the approach then moves back and sideways to the opening while turning, which no subgoal at
+# the far end explains (from a start in line with the pipe, going to the far end and going to
+# the opening look alike, and one subgoal covers both).
+START_ALONG = 0.10  # metres along the pipe from the opening ...
+START_SIDE = 0.15  # ... and to its side (towards +z where possible)
+START_TILT = 1.2  # ... with the axis tilted this much (radians) from the pipe direction
+# The approach waypoint: in front of the opening, as far to the side as the default start, with
+# the clamp in line with the pipe. Going round the pipe's end through it keeps the ring clear of
+# the pipe (at 15 cm from the axis the 5.8 cm ring cannot touch it; in front of the opening's
+# rounded cap, 3 cm deep, an aligned ring cannot either).
+WAYPOINT_BACK = 0.10
+EDGE_STEP = 0.005  # metres between collision checks along a move
+
+
+def tangents(line: np.ndarray) -> np.ndarray:
+    """Unit tangent ``(n, 3)`` at every centre-line point (mean of the adjacent segments)."""
+    seg = unit(np.diff(line, axis=0))
+    out = np.vstack([seg[:1], seg[:-1] + seg[1:], seg[-1:]])
+    return unit(out)
+
+
+def side_direction(t: np.ndarray) -> np.ndarray:
+    """A unit vector normal to ``t``, as close to +z as possible (else to +x)."""
+    ref = np.array([0.0, 0.0, 1.0]) if abs(t[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    return unit(ref - np.dot(ref, t) * t)
+
+
+def default_start(pipe: Pipe, weight: float = ORIENTATION_WEIGHT) -> np.ndarray:
+    """The default start pose (beside the pipe near its opening, tilted): ``(6,)``."""
+    c0, t0 = pipe.centerline[0], tangents(pipe.centerline)[0]
+    n = side_direction(t0)
+    position = c0 + START_ALONG * t0 + START_SIDE * n
+    axis = np.cos(START_TILT) * t0 + np.sin(START_TILT) * n
+    return embed(position, axis, weight)
+
+
+@dataclass(frozen=True, eq=False)
+class PipeWorld:
+    """A pipe, the clamp's start pose ``(6,)`` and the orientation weight of the pose space."""
+
+    pipe: Pipe
+    start: np.ndarray
+    weight: float = ORIENTATION_WEIGHT
+    name: str = "pipe"
+    source: str = "<pipe>"
+
+    kind = "pipe"
+    feature_names = TOOL_FEATURES
+
+    @cached_property
+    def tangents(self) -> np.ndarray:
+        """Unit tangent at every centre-line point."""
+        return tangents(self.pipe.centerline)
+
+    @property
+    def start_position(self) -> np.ndarray:
+        """The start's clamp centre ``s_0``."""
+        return split(self.start, self.weight)[0]
+
+    @cached_property
+    def opening(self) -> np.ndarray:
+        """The pose at the opening, aligned with the pipe ``(6,)``."""
+        return embed(self.pipe.centerline[0], self.tangents[0], self.weight)
+
+    @cached_property
+    def goal(self) -> np.ndarray:
+        """The pose at the far end, aligned with the pipe ``(6,)``."""
+        return embed(self.pipe.centerline[-1], self.tangents[-1], self.weight)
+
+    @cached_property
+    def approach(self) -> np.ndarray:
+        """The approach waypoint: in front of the opening, off to the side, aligned ``(6,)``."""
+        c0, t0 = self.pipe.centerline[0], self.tangents[0]
+        position = c0 - WAYPOINT_BACK * t0 + START_SIDE * side_direction(t0)
+        return embed(position, t0, self.weight)
+
+    @cached_property
+    def guidance(self) -> np.ndarray:
+        """The guidance path ``(P, 6)``: start, approach waypoint, then every centre-line point
+        with its tangent (the paper interpolates start, points on the pipe's edges and
+        inflections, and the goal)."""
+        along = embed(self.pipe.centerline, self.tangents, self.weight)
+        return np.vstack([self.start[None], self.approach[None], along])
+
+    @cached_property
+    def scene(self):
+        """The MuJoCo clamp-pipe scene (built on first use)."""
+        from cbnirl.sim.clamp import ClampPipeScene
+
+        return ClampPipeScene(self.pipe)
+
+    def in_collision(self, states: np.ndarray) -> np.ndarray:
+        """``(n,)`` bool: does the clamp at each pose touch the pipe (MuJoCo contacts)?"""
+        p, u = split(np.atleast_2d(states), self.weight)
+        return self.scene.in_collision(p, u)
+
+    def blocked(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """``(n,)`` bool: does the clamp touch the pipe strictly between poses ``a`` and ``b``?
+
+        Checked on a dense interpolation (every ``EDGE_STEP`` of position or its equivalent in
+        axis angle), not only at the ends.
+        """
+        a, b = np.atleast_2d(a), np.atleast_2d(b)
+        if len(a) == 0:
+            return np.zeros(0, dtype=bool)
+        n = int(np.ceil(np.max(np.linalg.norm(b - a, axis=1)) / EDGE_STEP))
+        if n <= 1:
+            return np.zeros(len(a), dtype=bool)
+        mid = interpolate(a, b, n - 1, self.weight)
+        return self.in_collision(mid.reshape(-1, 6)).reshape(len(a), -1).any(axis=1)
+
+    def features(self, states: np.ndarray, collision: np.ndarray | None = None) -> np.ndarray:
+        """``(n, 5)`` features of poses: the pipe features and collision (0/1).
+
+        ``collision`` (optional, ``(n,)`` bool) reuses known collision flags.
+        """
+        p, u = split(np.atleast_2d(states), self.weight)
+        geo = pipe_features(self.pipe, p, u, self.start_position)
+        hit = self.scene.in_collision(p, u) if collision is None else np.asarray(collision)
+        hit = hit.astype(float)
+        return np.column_stack([geo, hit])
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form, readable by :func:`pipe_world_from_dict`."""
+        p, u = split(self.start, self.weight)
+        return {
+            "type": "pipe",
+            "name": self.name,
+            "pipe": self.pipe.to_dict(),
+            "start": [*p.tolist(), *u.tolist()],
+            "orientation_weight": self.weight,
+        }
+
+
+def _start(value: Any, weight: float, source: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        arr = np.zeros(0)
+    if arr.shape != (6,) or not np.isfinite(arr).all() or np.linalg.norm(arr[3:]) < 1e-9:
+        raise PipeError(
+            source, "start", f"expected [x, y, z, ux, uy, uz] with a non-zero axis, got {value!r}"
+        )
+    return embed(arr[:3], arr[3:], weight)
+
+
+def pipe_world(
+    pipe: Pipe, start: np.ndarray | None = None, weight: float = ORIENTATION_WEIGHT
+) -> PipeWorld:
+    """The clamp-passing world of ``pipe``; ``start`` ``[x, y, z, ux, uy, uz]`` or the default."""
+    if not weight > 0:
+        raise PipeError(pipe.source, "orientation_weight", f"expected > 0, got {weight!r}")
+    s = default_start(pipe, weight) if start is None else _start(start, weight, pipe.source)
+    return PipeWorld(pipe, s, float(weight), pipe.name, pipe.source)
+
+
+def pipe_world_from_dict(data: dict[str, Any], source: str = "<dict>") -> PipeWorld:
+    """Read :meth:`PipeWorld.to_dict` back."""
+    if not isinstance(data, dict) or data.get("type") != "pipe" or "pipe" not in data:
+        raise PipeError(source, "type", "expected a pipe world {'type': 'pipe', 'pipe': ...}")
+    pipe = pipe_from_dict(data["pipe"], source)
+    return pipe_world(pipe, data.get("start"), float(data.get("orientation_weight", 0.1)))
+
+
+def load_pipe_world(spec: str, start: np.ndarray | None = None) -> PipeWorld:
+    """A built-in pipe name or pipe JSON path as a world with the default (or given) start."""
+    return pipe_world(load_pipe(spec), start)
