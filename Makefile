@@ -31,6 +31,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_qstar.py
 	$(BIN)/python benchmarks/bench_gibbs.py
 	$(BIN)/python benchmarks/bench_predict.py
+	$(BIN)/python benchmarks/bench_arm.py
 
 # The paper's 2D figures (Fig. 3, Fig. 4 left and right), resumable; EXECUTOR=ray for Ray.
 EXECUTOR ?= local

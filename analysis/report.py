@@ -12,7 +12,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 import xarray as xr
 
 from cbnirl.analysis.diagnostics import DIAGNOSED

@@ -197,7 +197,15 @@ def _draw_subgoals(ax, run: Run) -> None:
 
 
 def world_figure(run: Run) -> Figure:
-    """Walls, demonstration, projection by mode partition, numbered subgoals, constraint bands."""
+    """Walls, demonstration, projection by mode partition, numbered subgoals, constraint bands.
+
+    A pipe run gets its 3D counterpart, :func:`cbnirl.analysis.arm_plots.pipe_world_figure`.
+    """
+    if run.world.kind == "pipe":
+        # Imported here: arm_plots imports this module (part_color).
+        from cbnirl.analysis.arm_plots import pipe_world_figure
+
+        return pipe_world_figure(run)
     fig = Figure(figsize=(7.5, 7), layout="constrained")
     ax = fig.subplots()
     ax.scatter(*run.problem.states.T, s=0.6, color="0.82", lw=0, zorder=0)

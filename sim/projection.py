@@ -156,18 +156,18 @@ def project_demo(
     if not 0.0 <= weight <= 1.0:
         raise RoadmapError(source, "weight", f"expected a number in [0, 1], got {weight}")
     states, nb = roadmap.states, roadmap.neighbors
-    ok = np.ones(len(states), bool) if allowed is None else np.asarray(allowed, bool)
+    free = np.ones(len(states), bool) if allowed is None else np.asarray(allowed, bool)
     edge = np.linalg.norm(states[nb] - states[:, None], axis=-1)
     radius = 1.5 * float(edge.max()) if radius is None else float(radius)
     ref = _densify(np.asarray(path, float), 0.25 * float(np.median(edge[edge > 0])))
     # Arc length along ``path`` itself (the resampled points lie on it, evenly spaced), not along
     # the resampled polyline, which cuts corners and would fall behind at every bend.
     ref_s = np.linspace(0.0, arc_length(np.asarray(path, float))[-1], len(ref))
-    usable = np.flatnonzero(ok)
+    usable = np.flatnonzero(free)
     tree = cKDTree(states[usable])
     first, last = (int(usable[tree.query(ref[j])[1]]) for j in (0, -1))
     for _ in range(3):
-        graph, layers, offsets = _layered_graph(states, nb, ref, radius, weight, ok)
+        graph, layers, offsets = _layered_graph(states, nb, ref, radius, weight, free)
         src = np.searchsorted(layers[0], first)
         dst = np.searchsorted(layers[-1], last)
         ok = len(layers[0]) and len(layers[-1])
