@@ -9,6 +9,7 @@ the far end (the goal) without touching the pipe.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
@@ -171,8 +172,11 @@ def pipe_world(
     pipe: Pipe, start: np.ndarray | None = None, weight: float = ORIENTATION_WEIGHT
 ) -> PipeWorld:
     """The clamp-passing world of ``pipe``; ``start`` ``[x, y, z, ux, uy, uz]`` or the default."""
-    if not weight > 0:
-        raise PipeError(pipe.source, "orientation_weight", f"expected > 0, got {weight!r}")
+    ok = isinstance(weight, int | float) and math.isfinite(weight) and weight > 0
+    if not ok:
+        raise PipeError(
+            pipe.source, "orientation_weight", f"expected a finite number > 0, got {weight!r}"
+        )
     s = default_start(pipe, weight) if start is None else _start(start, weight, pipe.source)
     return PipeWorld(pipe, s, float(weight), pipe.name, pipe.source)
 
@@ -182,7 +186,7 @@ def pipe_world_from_dict(data: dict[str, Any], source: str = "<dict>") -> PipeWo
     if not isinstance(data, dict) or data.get("type") != "pipe" or "pipe" not in data:
         raise PipeError(source, "type", "expected a pipe world {'type': 'pipe', 'pipe': ...}")
     pipe = pipe_from_dict(data["pipe"], source)
-    return pipe_world(pipe, data.get("start"), float(data.get("orientation_weight", 0.1)))
+    return pipe_world(pipe, data.get("start"), data.get("orientation_weight", ORIENTATION_WEIGHT))
 
 
 def load_pipe_world(spec: str, start: np.ndarray | None = None) -> PipeWorld:

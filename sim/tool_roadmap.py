@@ -4,7 +4,9 @@ States are pose vectors (:mod:`cbnirl.sim.tool_space`) drawn from a mixture:
 
 * *tube* samples along the pipe: a point of the centre line (from just before the opening to
   the far end), a Gaussian radial offset and an axis tilted from the local tangent by a Gaussian
-  angle. They keep the co-axial band along the pipe dense and connected;
+  angle. They keep a co-axial band about as wide as their spread (``2 tube_sigma``,
+  ``tube_angle``) connected; a much narrower band (e.g. 0.08 rad) is not, at k = 12, and
+  prediction widens it (tested);
 * *guidance* samples: Gaussian about the guidance path (start, centre-line points), position and
   axis perturbed, which cover the approach;
 * a few *uniform* samples in the guidance path's bounding box (padded), with random axes.
