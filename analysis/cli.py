@@ -12,7 +12,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from cbnirl.analysis.cli_arm import ArmUsageError, add_arm_parser, cmd_arm
+from cbnirl.analysis.cli_arm import ArmUsageError, add_arm_parser, cmd_arm, parse_tempering
 from cbnirl.analysis.cli_predict import PredictUsageError, add_predict_parser, cmd_predict
 from cbnirl.analysis.errors import RunError, SweepError
 from cbnirl.models.errors import ModelInputError
@@ -102,6 +102,12 @@ def _fit_parser(sub: argparse._SubParsersAction) -> None:
         metavar="T",
         help="MAP search: cool the conditionals to temperature T during warm-up (draws are then "
         "not posterior samples)",
+    )
+    fit.add_argument(
+        "--tempering",
+        default="none",
+        help="parallel tempering: likelihood powers of each chain's replicas, e.g. 1,0.5,0.25,0.1 "
+        "(exact; replicas x the cost), or 'none' (default)",
     )
     fit.add_argument("--out", type=Path, required=True, help="run directory to create")
     fit.add_argument("--force", action="store_true", help="replace an existing run directory")
@@ -244,6 +250,7 @@ def _fit_config(args: argparse.Namespace):
         seed=args.seed,
         chain_method=args.chain_method,
         anneal_final_temperature=args.anneal,
+        tempering=parse_tempering(args.tempering),
     )
 
 

@@ -8,6 +8,27 @@ from pathlib import Path
 
 PIPE_HELP = "built-in pipe (straight, bend90, bend180, multibend) or a pipe JSON file"
 ARM_METHOD = "cbnirl-subsets"
+# Parallel tempering by default on the arm: without it, chains stay in the partition structure
+# they start in (R-hat 3 on the number of subgoals, straight pipe); with it they agree.
+ARM_TEMPERING = "1,0.5,0.25,0.1"
+
+
+TEMPERING_HELP = (
+    "parallel tempering: likelihood powers of each chain's replicas, comma-separated, the first 1 "
+    f"(exact posterior, replicas x the cost), or 'none' (arm default {ARM_TEMPERING})"
+)
+
+
+def parse_tempering(text: str) -> tuple[float, ...] | None:
+    """``"1,0.5,0.25"`` -> (1.0, 0.5, 0.25); ``"none"`` -> None."""
+    if text.strip().lower() in ("none", "off", ""):
+        return None
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise ArmUsageError(
+            f"--tempering {text!r}: expected comma-separated numbers or 'none'"
+        ) from None
 
 
 class ArmUsageError(Exception):
@@ -51,6 +72,7 @@ def add_arm_parser(sub: argparse._SubParsersAction) -> None:
     fit.add_argument("--chains", type=int, default=4)
     fit.add_argument("--warmup", type=int, default=500)
     fit.add_argument("--samples", type=int, default=3000)
+    fit.add_argument("--tempering", default=ARM_TEMPERING, help=TEMPERING_HELP)
     fit.add_argument("--out", type=Path, required=True, help="run directory to create")
     fit.add_argument("--force", action="store_true", help="replace an existing run directory")
     fit.add_argument("--no-progress", action="store_true", help="hide progress bars")
@@ -125,6 +147,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         warmup=args.warmup,
         samples=args.samples,
         seed=args.seed,
+        tempering=parse_tempering(args.tempering),
     )
     fit_cfg.validate()
     if args.n_states < 100:

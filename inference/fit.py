@@ -14,6 +14,7 @@ from numpyro.infer import MCMC
 from cbnirl.inference.gibbs import Anneal
 from cbnirl.inference.kernel import BlockedGibbs
 from cbnirl.inference.posterior import Derived, Mode, derived, posterior_mode
+from cbnirl.inference.tempering import check_betas
 from cbnirl.models.errors import ModelInputError
 from cbnirl.models.layout import constraint_layout
 from cbnirl.models.mdp import observed_transition_logp
@@ -42,6 +43,13 @@ class FitConfig:
     seed: int = 0
     chain_method: str = "vectorized"
     anneal_final_temperature: float | None = None
+    # Parallel tempering: likelihood powers of each chain's replicas, the first 1 (exact; R x
+    # the cost). None: plain blocked Gibbs.
+    tempering: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if self.tempering is not None:  # JSON gives a list back
+            object.__setattr__(self, "tempering", tuple(float(b) for b in self.tempering))
 
     def to_dict(self) -> dict:
         """Plain-dict form for result files."""
@@ -66,6 +74,13 @@ class FitConfig:
         if t is not None and not 0.0 < t <= 1.0:
             raise ModelInputError(f"anneal temperature: expected a number in (0, 1], got {t!r}")
         get_variant(self.method)
+        if self.tempering is not None:
+            try:
+                check_betas(self.tempering)
+            except ValueError as exc:
+                raise ModelInputError(str(exc)) from None
+            if t is not None:
+                raise ModelInputError("tempering: does not combine with annealing (--anneal)")
 
 
 class FitResult(NamedTuple):
@@ -121,7 +136,7 @@ def fit(problem: Problem, qtables: QTables, cfg: FitConfig, progress: bool = Tru
     if cfg.anneal_final_temperature is not None:
         anneal = Anneal(cfg.warmup // 2, cfg.warmup, cfg.anneal_final_temperature)
     mcmc = MCMC(
-        BlockedGibbs(variant.model, anneal=anneal),
+        BlockedGibbs(variant.model, anneal=anneal, betas=cfg.tempering),
         num_warmup=cfg.warmup,
         num_samples=cfg.samples,
         num_chains=cfg.chains,

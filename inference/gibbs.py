@@ -70,6 +70,7 @@ class GibbsState(NamedTuple):
     n_occupied: jnp.ndarray  # occupied slots
     iteration: jnp.ndarray
     rng_key: jax.Array
+    log_lik: jnp.ndarray | float = 0.0  # log p(observations | latent): what tempering scales
 
 
 class SweepArrays(NamedTuple):
@@ -302,8 +303,14 @@ class _Visit(NamedTuple):
     lik: jnp.ndarray  # (C * G,) its log-likelihood under every cell
 
 
-def _block_z(z, cells, arrays: SweepArrays, cfg: GibbsConfig, draws: SweepDraws, inv_t):
-    """Block 1: every z_i in turn. Returns the new z and the final slot counts."""
+def _block_z(
+    z, cells, arrays: SweepArrays, cfg: GibbsConfig, draws: SweepDraws, inv_t, lik_beta=1.0
+):
+    """Block 1: every z_i in turn. Returns the new z and the final slot counts.
+
+    ``lik_beta`` scales the likelihood only (a tempered replica of parallel tempering: the
+    prior, which empty slots draw from, stays as it is); ``inv_t`` (annealing) scales all.
+    """
     k = cfg.num_slots
     visits = _Visit(z, prior_cells(draws.fresh, arrays, cfg), draws.z, arrays.by_obs)
     slots = jnp.arange(k, dtype=jnp.int32)
@@ -313,7 +320,7 @@ def _block_z(z, cells, arrays: SweepArrays, cfg: GibbsConfig, draws: SweepDraws,
         counts, cells = carry
         cells = jnp.where(counts == 0, x.fresh, cells)  # empty slots: parameters from the prior
         counts = counts - (slots == x.z_old)  # exclude i
-        logits = (crp_log_weights(counts, cfg) + x.lik[cells]) * inv_t
+        logits = (crp_log_weights(counts, cfg) + x.lik[cells] * lik_beta) * inv_t
         z_new = _sample_logits(logits, x.u)
         return (counts + (slots == z_new), cells), z_new
 
@@ -321,7 +328,7 @@ def _block_z(z, cells, arrays: SweepArrays, cfg: GibbsConfig, draws: SweepDraws,
     return z, counts
 
 
-def _block_theta(z, arrays: SweepArrays, cfg: GibbsConfig, u: jnp.ndarray, inv_t):
+def _block_theta(z, arrays: SweepArrays, cfg: GibbsConfig, u: jnp.ndarray, inv_t, lik_beta=1.0):
     """Block 2: every slot's (g, pattern, m) from its exact conditional.
 
     Two exact stages: (pattern, m) from its marginal ``logsumexp_g``, then g given its row. The
@@ -331,7 +338,7 @@ def _block_theta(z, arrays: SweepArrays, cfg: GibbsConfig, u: jnp.ndarray, inv_t
     k, n_goals = cfg.num_slots, cfg.num_goals
     n_pat, n_grid = arrays.table.shape
     scores = slot_scores(z, arrays.by_obs, cfg).reshape(k, -1, n_goals)  # (K, C, G)
-    tempered = scores * inv_t
+    tempered = scores * (lik_beta * inv_t)
     option = jax.nn.logsumexp(tempered, axis=-1)[:, arrays.table]  # (K, P, M)
     if cfg.num_switches:
         option = option + (_log_switch_prior(cfg) * inv_t)[:, None]
@@ -349,7 +356,8 @@ def _block_theta(z, arrays: SweepArrays, cfg: GibbsConfig, u: jnp.ndarray, inv_t
 
 
 def _log_joint_from_parts(latent, counts, rows, scores, cfg: GibbsConfig):
-    """:func:`log_joint` from the slot counts and scores: the same density, no N-sized gather.
+    """:func:`log_joint` from the slot counts and scores: the same density, no N-sized gather,
+    and its likelihood part.
 
     The likelihood of the members of slot k under its parameters is ``scores[k, row_k, g_k]``
     (empty slots score 0).
@@ -357,7 +365,7 @@ def _log_joint_from_parts(latent, counts, rows, scores, cfg: GibbsConfig):
     prior_z = log_eppf(counts, cfg.eta, cfg.discount) + log_labelling(counts)
     slots = jnp.arange(cfg.num_slots)
     lik = scores[slots, rows, latent["g"]].sum()
-    return prior_z + log_theta_prior(latent, cfg) + lik
+    return prior_z + log_theta_prior(latent, cfg) + lik, lik
 
 
 def _cells(latent: dict, table: jnp.ndarray, cfg: GibbsConfig) -> jnp.ndarray:
@@ -367,9 +375,12 @@ def _cells(latent: dict, table: jnp.ndarray, cfg: GibbsConfig) -> jnp.ndarray:
 def init_state(latent: dict, loglik, table, cfg: GibbsConfig, rng_key: jax.Array) -> GibbsState:
     """A state from initial latent values (e.g. a prior draw of the model)."""
     latent = {k: jnp.asarray(v, jnp.int32) for k, v in latent.items()}
+    rows = slot_rows(latent, table)
+    lik = loglik[rows[latent["z"]], latent["g"][latent["z"]], jnp.arange(cfg.num_obs)].sum()
     return GibbsState(
         latent=latent,
         log_joint=log_joint(latent, loglik, table, cfg),
+        log_lik=lik,
         n_occupied=jnp.sum(jax.nn.one_hot(latent["z"], cfg.num_slots).sum(0) > 0),
         iteration=jnp.asarray(0, jnp.int32),
         rng_key=rng_key,
@@ -377,18 +388,28 @@ def init_state(latent: dict, loglik, table, cfg: GibbsConfig, rng_key: jax.Array
 
 
 def step(
-    state: GibbsState, arrays: SweepArrays, cfg: GibbsConfig, anneal: Anneal | None = None
+    state: GibbsState,
+    arrays: SweepArrays,
+    cfg: GibbsConfig,
+    anneal: Anneal | None = None,
+    lik_beta: float | jnp.ndarray = 1.0,
 ) -> GibbsState:
-    """One sweep: Block 1 (every z_i) then Block 2 (every slot's parameters)."""
+    """One sweep: Block 1 (every z_i) then Block 2 (every slot's parameters).
+
+    ``lik_beta < 1`` targets the tempered posterior ``prior x likelihood ** lik_beta`` (a
+    replica of parallel tempering); 1 is the posterior.
+    """
     key, sub = jax.random.split(state.rng_key)
     draws = sweep_draws(sub, cfg)
     inv_t = _inverse_temperature(state.iteration, anneal)
     cells = _cells(state.latent, arrays.table, cfg)
-    z, counts = _block_z(state.latent["z"], cells, arrays, cfg, draws, inv_t)
-    latent, rows, scores = _block_theta(z, arrays, cfg, draws.theta, inv_t)
+    z, counts = _block_z(state.latent["z"], cells, arrays, cfg, draws, inv_t, lik_beta)
+    latent, rows, scores = _block_theta(z, arrays, cfg, draws.theta, inv_t, lik_beta)
+    joint, lik = _log_joint_from_parts(latent, counts, rows, scores, cfg)
     return GibbsState(
         latent=latent,
-        log_joint=_log_joint_from_parts(latent, counts, rows, scores, cfg),
+        log_joint=joint,
+        log_lik=lik,
         n_occupied=jnp.sum(counts > 0),
         iteration=state.iteration + 1,
         rng_key=key,

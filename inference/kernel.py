@@ -19,6 +19,7 @@ from cbnirl.inference.gibbs import (
     sampler_tables,
     step,
 )
+from cbnirl.inference.tempering import check_betas, tempered_state, tempered_step
 from cbnirl.models.model import Hyper, ModelData
 
 LATENT_SITES = ("z", "g", "c", "m")
@@ -44,6 +45,11 @@ def _given_state(key, latent: dict, loglik, table, cfg) -> GibbsState:
     return init_state(latent, loglik, table, cfg, jax.random.split(key)[1])
 
 
+def _stack(states):
+    """States stacked on a new leading axis, on the host (one compile, whatever the leaves)."""
+    return jax.tree.map(lambda *xs: jnp.asarray(np.stack(xs)), *states)
+
+
 class BlockedGibbs(MCMCKernel):
     """Blocked Gibbs for a model with the signature ``model(data: ModelData, hyper: Hyper)``.
 
@@ -54,6 +60,10 @@ class BlockedGibbs(MCMCKernel):
         ArviZ and ``numpyro.infer.util`` can use it.
     anneal : Anneal, optional
         Annealing for MAP search. ``None`` (default) samples the exact posterior.
+    betas : tuple of float, optional
+        Parallel tempering (:mod:`cbnirl.inference.tempering`): likelihood powers of the
+        replicas of every chain, the first 1 (the posterior, the only one recorded). Exact;
+        costs one sweep per replica.
 
     Notes
     -----
@@ -64,9 +74,12 @@ class BlockedGibbs(MCMCKernel):
 
     sample_field = "latent"
 
-    def __init__(self, model, anneal: Anneal | None = None) -> None:
+    def __init__(self, model, anneal: Anneal | None = None, betas=None) -> None:
+        if anneal is not None and betas is not None:
+            raise ValueError("annealing (MAP search) and tempering do not combine")
         self.model = model
         self.anneal = anneal
+        self.betas = None if betas is None else check_betas(betas)
         self._cache = None
 
     @property
@@ -94,17 +107,36 @@ class BlockedGibbs(MCMCKernel):
         states = []
         for j, key in enumerate(keys):
             if init_params is None:
-                states.append(_prior_state(key, data, loglik, self.model, hyper, cfg))
+                state = self._from_prior(key, data, loglik, hyper, cfg)
             else:
                 latent = jax.tree.map(lambda x, j=j: x[j] if batched else x, init_params)
-                states.append(_given_state(key, latent, loglik, table, cfg))
+                state = self._from_given(key, latent, loglik, table, cfg)
+            states.append(state)
         if batched:  # stacked on the host: jnp.stack would compile once per leaf shape
-            return jax.tree.map(lambda *xs: jnp.asarray(np.stack(xs)), *states)
+            return _stack(states)
         return states[0]
+
+    def _from_prior(self, key, data, loglik, hyper, cfg):
+        if self.betas is None:
+            return _prior_state(key, data, loglik, self.model, hyper, cfg)
+        keys = jax.random.split(key, len(self.betas) + 1)
+        reps = [_prior_state(k, data, loglik, self.model, hyper, cfg) for k in keys[1:]]
+        return tempered_state(_stack(reps), keys[0])
+
+    def _from_given(self, key, latent, loglik, table, cfg):
+        if self.betas is None:
+            return _given_state(key, latent, loglik, table, cfg)
+        keys = jax.random.split(key, len(self.betas) + 1)
+        reps = [_given_state(k, latent, loglik, table, cfg) for k in keys[1:]]
+        return tempered_state(_stack(reps), keys[0])
 
     def sample(self, state: GibbsState, model_args, model_kwargs) -> GibbsState:
         cfg, _, _, arrays = self._cache
-        fn = partial(step, arrays=arrays, cfg=cfg, anneal=self.anneal)
+        if self.betas is None:
+            fn = partial(step, arrays=arrays, cfg=cfg, anneal=self.anneal)
+        else:
+            betas = jnp.asarray(self.betas, jnp.float32)
+            fn = partial(tempered_step, arrays=arrays, cfg=cfg, betas=betas)
         if jnp.ndim(state.rng_key) == 2:
             return jax.vmap(fn)(state)
         return fn(state)

@@ -7,8 +7,10 @@ from __future__ import annotations
 import pytest
 
 from cbnirl.analysis.arm_predict import pipe_predict_config, predict_pipe_run
+from cbnirl.analysis.cli_arm import ARM_TEMPERING, parse_tempering
+from cbnirl.analysis.diagnostics import diagnose
 from cbnirl.analysis.fitjob import fit_world
-from cbnirl.analysis.run import mode_dict
+from cbnirl.analysis.run import mode_dict, run_tree
 from cbnirl.inference.arm_problem import arm_problem_config
 from cbnirl.inference.fit import FitConfig
 from cbnirl.sim.pipe_world import load_pipe_world
@@ -19,7 +21,11 @@ COAXIAL = {"centre_alignment", "relative_orientation"}
 
 def _fit(method: str, scale: float):
     cfg = FitConfig(
-        method=method, eta=0.001, warmup=max(100, int(500 * scale)), samples=int(3000 * scale)
+        method=method,
+        eta=0.001,
+        warmup=max(100, int(500 * scale)),
+        samples=int(3000 * scale),
+        tempering=parse_tempering(ARM_TEMPERING),  # as `cbnirl arm fit` does
     )
     return fit_world(load_pipe_world("straight"), None, arm_problem_config(), cfg, progress=False)
 
@@ -29,6 +35,9 @@ def test_cbnirl_learns_the_coaxial_constraint_and_passes_every_pipe(slow_scale: 
     run = _fit("cbnirl-subsets", slow_scale)
     mode = mode_dict(run)
     assert 2 <= mode["n_subgoals"] <= 3, mode["count_distribution"]
+    # With tempering the chains agree on the number of subgoals.
+    diag = diagnose(run_tree(run))["quantities"]["n_subgoals"]
+    assert diag["rhat"] is None or diag["rhat"] < 1.1, diag  # None: constant draws
     constrained = [set(p["constraint"]["features"]) for p in mode["partitions"] if p["constraint"]]
     assert any(c & COAXIAL for c in constrained), constrained
     for name in BUILTIN_PIPES:

@@ -255,3 +255,56 @@ def test_block_theta_draws_follow_its_conditional(family: str) -> None:
         else:
             want = exact[k]
         assert 0.5 * np.abs(freq - want).sum() < 0.01
+
+
+@pytest.mark.parametrize("family", ["cbnirl", "subsets"])
+def test_tempered_sampler_matches_exact_posterior(family: str) -> None:
+    """Parallel tempering (likelihood powers 1, 0.5, 0.2) leaves replica 0 on the posterior."""
+    fam, discount = FAMILIES[family]
+    n_grid = 1 if family == "subsets" else 2
+    data, hyper, _ = _problem(7, fam, 4, 2, n_grid, discount, num_slots=3, alpha=3.0)
+    p_part, p_obs0 = _exact_posterior(data, hyper)
+    kernel = BlockedGibbs(cbnirl_model, betas=(1.0, 0.5, 0.2))
+    mcmc = MCMC(
+        kernel,
+        num_warmup=500,
+        num_samples=15_000,
+        num_chains=2,
+        chain_method="vectorized",
+        progress_bar=False,
+    )
+    mcmc.run(jax.random.PRNGKey(12), data, hyper)
+    s = {k: np.asarray(v) for k, v in mcmc.get_samples().items()}
+    z = s["z"]
+    q_part: dict = {}
+    for key in map(tuple, _canonical(z)):
+        q_part[key] = q_part.get(key, 0.0) + 1.0 / len(z)
+    rows = np.asarray(
+        jax.vmap(lambda th: slot_rows(th, data.table))(
+            {k: jnp.asarray(v) for k, v in s.items() if k != "z"}
+        )
+    )
+    idx = np.arange(len(z))
+    q_obs0: dict = {}
+    for key in zip(s["g"][idx, z[:, 0]], rows[idx, z[:, 0]], strict=True):
+        q_obs0[key] = q_obs0.get(key, 0.0) + 1.0 / len(z)
+    assert _tv(p_part, q_part) < 0.02
+    assert _tv(p_obs0, q_obs0) < 0.02
+    swaps = np.asarray(mcmc.last_state.swaps)
+    assert (swaps > 0).all(), swaps  # the replicas do exchange states
+
+
+def test_swaps_follow_the_metropolis_rule() -> None:
+    from cbnirl.inference.tempering import _swap_permutation
+
+    lik = jnp.asarray([-10.0, -5.0, -20.0, -1.0])
+    betas = jnp.asarray([1.0, 0.5, 0.25, 0.1])
+    # Even pairs (0,1) and (2,3): (0,1) has log ratio 0.5 * 5 > 0: always; (2,3): 0.15 * 19 > 0.
+    perm, acc = _swap_permutation(lik, betas, 0, jnp.full(3, 0.999))
+    np.testing.assert_array_equal(np.asarray(perm), [1, 0, 3, 2])
+    np.testing.assert_array_equal(np.asarray(acc), [True, False, True])
+    # Odd pair (1,2): log ratio 0.25 * (-15) = -3.75: accepted only if log u < -3.75.
+    perm, acc = _swap_permutation(lik, betas, 1, jnp.asarray([0.5, 0.03, 0.5]))
+    np.testing.assert_array_equal(np.asarray(perm), [0, 1, 2, 3])
+    perm, acc = _swap_permutation(lik, betas, 1, jnp.asarray([0.5, 0.02, 0.5]))
+    np.testing.assert_array_equal(np.asarray(perm), [0, 2, 1, 3])

@@ -1,0 +1,96 @@
+"""Parallel tempering of the blocked Gibbs sampler: replicas at likelihood powers
+``1 = beta_0 > beta_1 > ... > beta_{R-1}``, with swaps between neighbours.
+
+Replica r targets ``prior x likelihood ** beta_r``: the flatter replicas cross between partition
+structures that single-site Gibbs updates of z cannot leave (merging two partitions one
+observation at a time passes through states of far lower density). After every sweep the pairs
+``(r, r + 1)`` of one parity (even pairs on even sweeps, odd on odd, the deterministic even-odd
+scheme) exchange their states with probability ``min(1, exp((beta_r - beta_{r+1}) (L_{r+1} -
+L_r)))``, L the log-likelihood: a Metropolis move on the product of the replicas' targets, so
+replica 0 samples the exact posterior. Only replica 0 is reported.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from cbnirl.inference.gibbs import GibbsConfig, GibbsState, SweepArrays, step
+
+
+class TemperedState(NamedTuple):
+    """Replicas stacked on a leading axis; ``latent``, ``log_joint``, ``n_occupied`` mirror
+    replica 0 (the posterior), which is what a run records."""
+
+    latent: dict
+    log_joint: jnp.ndarray
+    n_occupied: jnp.ndarray
+    replicas: GibbsState  # every field with a leading (R,) axis
+    swaps: jnp.ndarray  # (R - 1,) accepted swaps of each neighbouring pair, so far
+    rng_key: jax.Array
+
+
+def check_betas(betas) -> tuple[float, ...]:
+    """The inverse temperatures as a tuple: first 1, strictly decreasing, positive.
+
+    Raises
+    ------
+    ValueError
+        Naming what is wrong.
+    """
+    b = tuple(float(x) for x in betas)
+    if len(b) < 2 or b[0] != 1.0:
+        raise ValueError(f"tempering: expected at least two powers, the first 1, got {b}")
+    if any(not (0.0 < y < x) for x, y in zip(b, b[1:], strict=False)):
+        raise ValueError(f"tempering: expected strictly decreasing powers in (0, 1], got {b}")
+    return b
+
+
+def tempered_state(replicas: GibbsState, rng_key: jax.Array) -> TemperedState:
+    """Wrap stacked replicas (leading axis R)."""
+    n = replicas.log_joint.shape[0]
+    return TemperedState(
+        latent=jax.tree.map(lambda x: x[0], replicas.latent),
+        log_joint=replicas.log_joint[0],
+        n_occupied=replicas.n_occupied[0],
+        replicas=replicas,
+        swaps=jnp.zeros(n - 1, jnp.int32),
+        rng_key=rng_key,
+    )
+
+
+def _swap_permutation(lik: jnp.ndarray, betas: jnp.ndarray, parity, u: jnp.ndarray):
+    """Which replica's state each slot takes after this sweep's swaps, and the accepted pairs."""
+    n = lik.shape[0]
+    pairs = jnp.arange(n - 1)
+    log_ratio = (betas[:-1] - betas[1:]) * (lik[1:] - lik[:-1])
+    accept = (pairs % 2 == parity) & (jnp.log(u) < log_ratio)
+    idx = jnp.arange(n)
+    up = jnp.concatenate([accept, jnp.zeros(1, bool)])  # slot r takes r + 1
+    down = jnp.concatenate([jnp.zeros(1, bool), accept])  # slot r + 1 takes r
+    perm = jnp.where(up, idx + 1, jnp.where(down, idx - 1, idx))
+    return perm, accept
+
+
+def tempered_step(
+    state: TemperedState, arrays: SweepArrays, cfg: GibbsConfig, betas: jnp.ndarray
+) -> TemperedState:
+    """One sweep of every replica at its power, then swaps between one parity of pairs."""
+    reps = jax.vmap(lambda s, b: step(s, arrays, cfg, None, b))(state.replicas, betas)
+    key, sub = jax.random.split(state.rng_key)
+    u = jax.random.uniform(sub, (betas.shape[0] - 1,), minval=1e-12)
+    perm, accept = _swap_permutation(reps.log_lik, betas, reps.iteration[0] % 2, u)
+    moved = jax.tree.map(
+        lambda x: x[perm], (reps.latent, reps.log_joint, reps.log_lik, reps.n_occupied)
+    )
+    reps = reps._replace(latent=moved[0], log_joint=moved[1], log_lik=moved[2], n_occupied=moved[3])
+    return TemperedState(
+        latent=jax.tree.map(lambda x: x[0], reps.latent),
+        log_joint=reps.log_joint[0],
+        n_occupied=reps.n_occupied[0],
+        replicas=reps,
+        swaps=state.swaps + accept.astype(jnp.int32),
+        rng_key=key,
+    )
