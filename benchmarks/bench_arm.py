@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from cbnirl.analysis.cli_arm import ARM_METHOD, ARM_TEMPERING, parse_tempering
 from cbnirl.analysis.io import atomic_write_json
 from cbnirl.analysis.provenance import provenance
 from cbnirl.sim.pipe_world import PipeWorld, load_pipe_world
@@ -258,7 +259,10 @@ def bench_fit(args: argparse.Namespace) -> dict:
         }.items()
         if v is not None
     }
-    fit_cfg = FitConfig(method="cbnirl-subsets", eta=0.001, **sizes)
+    # As `cbnirl arm fit` does by default: per-feature constraint subsets, parallel tempering.
+    fit_cfg = FitConfig(
+        method=ARM_METHOD, eta=0.001, tempering=parse_tempering(ARM_TEMPERING), **sizes
+    )
     world = load_pipe_world("straight")
     rows = []
     for _ in range(args.fit_repeats):
