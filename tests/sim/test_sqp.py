@@ -19,18 +19,10 @@ from cbnirl.sim.collision_distance import CollisionDistance
 from cbnirl.sim.ik import solve_ik
 from cbnirl.sim.kinematics import ArmKinematics
 from cbnirl.sim.pipes import BUILTIN_PIPES, PIPE_FEATURES, load_pipe, pipe_features
-from cbnirl.sim.sqp import (
-    COLLISION,
-    FEATURES,
-    LegProblem,
-    SQPConfig,
-    cost_gradient,
-    cost_hessian,
-    evaluate_rows,
-    leg_context,
-    plan_leg,
-    trajectory_cost,
-)
+from cbnirl.sim.sqp import leg_context, plan_leg
+from cbnirl.sim.sqp_problem import LegProblem, SQPConfig
+from cbnirl.sim.sqp_qp import cost_gradient, cost_hessian, trajectory_cost
+from cbnirl.sim.sqp_rows import COLLISION, FEATURES, evaluate_rows
 from cbnirl.sim.tool_features_torch import (
     feature_jacobian,
     feature_values,

@@ -1,0 +1,265 @@
+"""The linearisation of one leg's constraints (:mod:`cbnirl.sim.sqp`): rows ``g(x) <= 0`` of a
+trajectory ``x = q_2..q_L`` and their Jacobians.
+
+Rows come in the order goal, features (waypoint by waypoint), collision (point by point):
+
+* goal, at ``q_L``: ``h``, the 3 position errors and the 2 axis components ``u . e_1``,
+  ``u . e_2`` (``e_1, e_2`` a basis normal to ``u*``, :func:`axis_basis`), then ``-h``, and,
+  unless the ring is symmetric, ``-u . u*``; Jacobian from the clamp's geometric Jacobian;
+* features: ``sign * (f_k - bound) <= 0`` for each side of ``|f_k - f_hat_k| <= zeta_k`` that
+  can bind (:func:`feature_rows`), at ``q_2..q_L``; Jacobian through pytorch-kinematics by
+  autograd (:mod:`cbnirl.sim.tool_features_torch`);
+* collision: ``clearance - d <= 0`` for the pairs at each collision point; Jacobian from MuJoCo
+  (:mod:`cbnirl.sim.collision_distance`).
+
+Slack groups. Each row carries the slack group it shares in the QP (:mod:`cbnirl.sim.sqp_qp`):
+one per goal component (its ``+`` and ``-`` rows), one per waypoint for all its feature rows,
+one per collision point for all its pair rows; ``Rows.kind`` gives each group's kind.
+
+Collision rows. At each collision point the pairs closer than ``clearance + cutoff_buffer`` are
+measured, and the ``max_pairs`` most critical (largest ``clearance - d``) get rows; the rest are
+padded with inactive rows so the QP keeps its shape between iterations (then proxsuite is
+updated and warm-started rather than rebuilt). The true merit uses every pair, so a pair left
+out that the step pushes into the margin shows up in the ratio test and the step is rejected.
+
+Collision points. A point ``(t, s)`` is the configuration ``(1 - s) q_t + s q_{t+1}``
+(:func:`collision_configs`; ``t`` 0-based): the free waypoints are the points ``(t, 0)``,
+``t = 1..L-1``, and the dense check adds points between them. A point's gradient splits between
+the two waypoints as ``1 - s`` and ``s`` (the fixed start's share is dropped).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import torch
+
+from cbnirl.sim.arm_scene import CLAMP_MOUNT
+from cbnirl.sim.collision_distance import CollisionDistance
+from cbnirl.sim.ik import tool_forward
+from cbnirl.sim.sqp_problem import FeatureConstraint, LegProblem, SQPConfig
+from cbnirl.sim.tool_features_torch import (
+    FEATURE_RANGES,
+    feature_jacobian,
+    pipe_features_torch,
+)
+
+GOAL, FEATURES, COLLISION = 0, 1, 2  # constraint kinds
+KINDS = ("goal", "features", "collision")
+_INACTIVE = -1.0  # value of a padding row: never binding (g <= s with s >= 0)
+
+
+class Rows(NamedTuple):
+    """Constraint rows ``g(x) <= 0`` of a trajectory, grouped for the slacks."""
+
+    value: np.ndarray  # (m,)
+    jacobian: np.ndarray | None  # (m, 6 (L - 1)) d g / d (q_2..q_L), or None
+    group: np.ndarray  # (m,) int, the slack group of each row
+    kind: np.ndarray  # (n_groups,) int, GOAL / FEATURES / COLLISION
+
+
+class FeatureRow(NamedTuple):
+    """One side of a feature constraint: ``sign * (f_k - bound) <= 0``."""
+
+    k: int  # index into the problem's constraints
+    sign: float  # +1 upper side, -1 lower side
+    bound: float
+
+
+class Context(NamedTuple):
+    """What the row builders need, fixed for one :func:`~cbnirl.sim.sqp.plan_leg` call
+    (built by :func:`~cbnirl.sim.sqp.leg_context`)."""
+
+    problem: LegProblem
+    config: SQPConfig
+    names: tuple[str, ...]  # distinct constrained features, in the rows' order
+    feature_rows: tuple[FeatureRow, ...]
+    axis_basis: np.ndarray  # (2, 3) normal to u*
+    start: np.ndarray  # s_0
+    distance: CollisionDistance
+    hessian: np.ndarray  # of the cost, in the free waypoints (sqp_qp.cost_hessian)
+
+
+def feature_rows(constraints: tuple[FeatureConstraint, ...]) -> tuple[FeatureRow, ...]:
+    """The sides of the constraints that can bind (a side beyond the feature's range can't)."""
+    rows = []
+    for k, c in enumerate(constraints):
+        lo, hi = FEATURE_RANGES[c.name]
+        if c.f_hat + c.zeta < hi:
+            rows.append(FeatureRow(k, 1.0, c.f_hat + c.zeta))
+        if c.f_hat - c.zeta > lo:
+            rows.append(FeatureRow(k, -1.0, c.f_hat - c.zeta))
+    return tuple(rows)
+
+
+def axis_basis(u: np.ndarray) -> np.ndarray:
+    """Two unit vectors ``(2, 3)`` normal to ``u`` and to each other."""
+    other = np.eye(3)[np.argmin(np.abs(u))]
+    e1 = np.cross(u, other)
+    e1 /= np.linalg.norm(e1)
+    return np.stack([e1, np.cross(u, e1)])
+
+
+class Block(NamedTuple):
+    """Rows of one constraint kind, their slack groups numbered from 0 within the block."""
+
+    value: np.ndarray  # (r,)
+    jacobian: np.ndarray | None  # (r, 6 (L - 1))
+    group: np.ndarray  # (r,) int, local
+    n_groups: int
+    kind: int
+
+
+def _goal_block(ctx: Context, p: np.ndarray, u: np.ndarray, jac: np.ndarray | None) -> Block:
+    """Goal rows at the last waypoint from its clamp pose ``(p, u)`` and the clamp's geometric
+    Jacobian ``jac (6, 6)`` (rows v, omega) there, or None.
+
+    Rows 0..4 are ``h``: position error, then ``u . e_1``, ``u . e_2``; rows 5..9 are ``-h``
+    (so ``|h_i|`` is the violation of group i); then, if the sign matters, ``-u . u*``.
+    """
+    prob, e = ctx.problem, ctx.axis_basis
+    h = np.concatenate([p - prob.goal_position, e @ u])
+    value, group = np.concatenate([h, -h]), np.tile(np.arange(5), 2)
+    dh = None
+    if jac is not None:
+        du = _cross_columns(jac[3:], u)  # d u / d q_j = omega_j x u
+        dh = np.vstack([jac[:3], e @ du])
+        dh = np.vstack([dh, -dh])
+    if not prob.symmetric:
+        value, group = np.append(value, -u @ prob.goal_axis), np.append(group, 5)
+        if jac is not None:
+            dh = np.vstack([dh, -(prob.goal_axis @ du)])
+    n_free = ctx.hessian.shape[0] // 6
+    full = None
+    if dh is not None:  # only the last waypoint's columns
+        full = np.zeros((len(value), n_free, 6))
+        full[:, -1] = dh
+        full = full.reshape(len(value), -1)
+    return Block(value, full, group, int(group.max()) + 1, GOAL)
+
+
+def _cross_columns(omega: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """``(3, 6)``: column j is ``omega[:, j] x u``."""
+    return np.cross(omega.T, u).T
+
+
+def _feature_block(ctx: Context, f: np.ndarray, df: np.ndarray | None) -> Block:
+    """Feature rows of waypoints 2..L from their features ``f (L-1, K)`` and Jacobians
+    ``df (L-1, K, 6)`` (or None); one slack group per waypoint."""
+    rows, n_free = ctx.feature_rows, len(f)
+    col = [ctx.names.index(ctx.problem.constraints[r.k].name) for r in rows]
+    sign = np.array([r.sign for r in rows])
+    bound = np.array([r.bound for r in rows])
+    value = sign * (f[:, col] - bound)  # (L-1, R)
+    full = None
+    if df is not None:  # block-diagonal: waypoint t's rows touch q_t only
+        full = np.zeros((n_free, len(rows), n_free, 6))
+        full[np.arange(n_free), :, np.arange(n_free)] = sign[None, :, None] * df[:, col]
+        full = full.reshape(n_free * len(rows), -1)
+    group = np.repeat(np.arange(n_free), len(rows))
+    return Block(value.reshape(-1), full, group, n_free, FEATURES)
+
+
+def collision_configs(q: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Configurations ``(P, 6)`` of collision points ``(t, s)``: ``(1 - s) q_t + s q_{t+1}``."""
+    t = points[:, 0].astype(int)
+    s = points[:, 1:2]
+    nxt = np.minimum(t + 1, len(q) - 1)
+    return (1 - s) * q[t] + s * q[nxt]
+
+
+def _point_rows(
+    ctx: Context, q: np.ndarray, gradient: bool
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """The ``max_pairs`` most critical pair rows ``clearance - d`` at configuration ``q``
+    (padded with inactive rows), and their gradients ``(max_pairs, 6)`` or None."""
+    cfg = ctx.config
+    rows = ctx.distance.query(q, gradient)
+    clearance = np.where(rows.environment, ctx.problem.margin, cfg.self_margin)
+    g = clearance - rows.distance
+    near = np.flatnonzero(g > -cfg.cutoff_buffer)
+    near = near[np.argsort(-g[near], kind="stable")][: cfg.max_pairs]
+    value = np.full(cfg.max_pairs, _INACTIVE)
+    value[: len(near)] = g[near]
+    grad = None
+    if gradient:
+        grad = np.zeros((cfg.max_pairs, 6))
+        grad[: len(near)] = -rows.gradient[near]
+    return value, grad
+
+
+def _collision_block(ctx: Context, q: np.ndarray, points: np.ndarray, gradient: bool) -> Block:
+    """Collision rows of every point; one slack group per point. The kept rows include the
+    most violated pair, so a point's group violation is that of all its pairs."""
+    per = [_point_rows(ctx, x, gradient) for x in collision_configs(q, points)]
+    value = np.concatenate([v for v, _ in per])
+    full = None
+    if gradient:
+        grads = np.stack([g for _, g in per])
+        full = _split_point_gradient(grads, points, len(q) - 1)
+    group = np.repeat(np.arange(len(points)), ctx.config.max_pairs)
+    return Block(value, full, group, len(points), COLLISION)
+
+
+def _split_point_gradient(grad: np.ndarray, points: np.ndarray, n_free: int) -> np.ndarray:
+    """Rows ``(P * k, 6 n_free)`` from point gradients ``(P, k, 6)``: ``1 - s`` of a point's
+    gradient goes to waypoint t, ``s`` to waypoint t + 1 (waypoint 0 is fixed: dropped)."""
+    n_pts, k, _ = grad.shape
+    out = np.zeros((n_pts, k, n_free + 1, 6))  # column block 0 is the fixed start
+    t = points[:, 0].astype(int)
+    s = points[:, 1]
+    rows = np.arange(n_pts)
+    out[rows, :, t] += (1 - s)[:, None, None] * grad
+    nxt = np.minimum(t + 1, n_free)
+    out[rows, :, nxt] += s[:, None, None] * grad
+    return out[:, :, 1:].reshape(n_pts * k, -1)
+
+
+def _stack(blocks: list[Block]) -> Rows:
+    """One set of rows, the blocks' groups numbered one after the other."""
+    offsets = np.cumsum([0] + [b.n_groups for b in blocks])
+    group = np.concatenate([b.group + o for b, o in zip(blocks, offsets, strict=False)])
+    kind = np.concatenate([np.full(b.n_groups, b.kind) for b in blocks])
+    jac = None
+    if blocks[0].jacobian is not None:
+        jac = np.vstack([b.jacobian for b in blocks])
+    return Rows(np.concatenate([b.value for b in blocks]), jac, group, kind)
+
+
+def evaluate_rows(ctx: Context, q: np.ndarray, points: np.ndarray, jacobian: bool) -> Rows:
+    """All constraint rows of trajectory ``q (L, 6)`` with collision points ``points (P, 2)``.
+
+    Parameters
+    ----------
+    ctx : Context
+        The problem.
+    q : array (L, 6)
+        The trajectory (``q[0]`` is the fixed start).
+    points : array (P, 2)
+        Collision points ``(t, s)``: waypoint index t (0-based) and fraction s to ``t + 1``.
+    jacobian : bool
+        Also linearise (autograd for features, the clamp's geometric Jacobian for the goal,
+        MuJoCo for distances).
+
+    Returns
+    -------
+    Rows
+        Rows in the order goal, features (waypoint by waypoint), collision (point by point).
+    """
+    prob, free = ctx.problem, q[1:]
+    with torch.no_grad():
+        p, u = (t.numpy() for t in tool_forward(prob.kin, free))
+    goal_jac = None
+    if jacobian:
+        goal_jac = prob.kin.tool_jacobian(free[-1:], CLAMP_MOUNT)[0][0].numpy()
+    blocks = [_goal_block(ctx, p[-1], u[-1], goal_jac)]
+    if ctx.feature_rows:
+        if jacobian:
+            f, df = feature_jacobian(prob.kin, prob.pipe, ctx.start, free, ctx.names)
+        else:
+            pt, ut = torch.as_tensor(p), torch.as_tensor(u)
+            f, df = pipe_features_torch(prob.pipe, pt, ut, ctx.start, ctx.names).numpy(), None
+        blocks.append(_feature_block(ctx, f, df))
+    blocks.append(_collision_block(ctx, q, points, jacobian))
+    return _stack(blocks)
