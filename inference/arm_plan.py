@@ -1,0 +1,248 @@
+"""Trajectory optimisation of a learned task on a pipe (DESIGN.md: "For the arm, the sequence of
+subgoals and active constraints feeds the SQP planner").
+
+A task's subgoals are first mapped into the new pipe world by the discrete replay
+(:mod:`cbnirl.inference.pipe_replay`): each partition's subgoal goes to the reachable state with
+the nearest features inside its band. Each replayed leg becomes one SQP leg
+(:func:`cbnirl.sim.sqp.plan_leg`) from where the previous one ended to the mapped subgoal's
+pose, with the partition's constraint (band centre +- zeta, widened as the replay widened it)
+at every waypoint. A constrained leg whose replay starts outside its band is planned in two: an
+entry leg to the replay's first state in the band, then the banded leg; an SQP leg cannot hold
+a constraint its fixed first waypoint violates.
+
+``init="replay"`` starts each leg's optimisation from the replay's own path (inverse kinematics
+along it, resampled to the leg's waypoints); ``init="line"`` from the straight line in joint
+space to the goal's IK solution, TrajOpt's usual start.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+
+from cbnirl.inference.pipe_replay import leg_of_step, predict_pipe
+from cbnirl.inference.predict import PredictConfig, Prediction, band_mask
+from cbnirl.inference.task import LearnedPartition, LearnedTask
+from cbnirl.sim.arm_scene import ArmScene
+from cbnirl.sim.ik import track_poses
+from cbnirl.sim.kinematics import ArmKinematics
+from cbnirl.sim.pipe_world import TOOL_FEATURES, PipeWorld
+from cbnirl.sim.sqp import FeatureConstraint, LegProblem, SQPConfig, SQPResult, plan_leg
+from cbnirl.sim.tool_space import split
+
+INITS = ("replay", "line")
+
+
+@dataclass(frozen=True)
+class PlanConfig:
+    """Settings of a planned task.
+
+    Attributes
+    ----------
+    n_waypoints : L of every SQP leg.
+    margin : least clearance (m) to pipe and table.
+    init : ``"replay"`` or ``"line"`` (module docstring).
+    far_end_tolerance : (m, rad): how close to the far end's pose the last waypoint must be.
+    sqp : the SQP settings.
+    """
+
+    n_waypoints: int = 20
+    margin: float = 0.01
+    init: str = "replay"
+    far_end_tolerance: tuple[float, float] = (0.01, 0.1)
+    sqp: SQPConfig = field(default_factory=SQPConfig)
+
+    def validate(self) -> None:
+        """Raise ValueError naming a bad field."""
+        if self.init not in INITS:
+            raise ValueError(f"init: expected one of {INITS}, got {self.init!r}")
+        if self.n_waypoints < 2:
+            raise ValueError(f"n_waypoints: expected >= 2, got {self.n_waypoints}")
+
+
+class PlannedLeg(NamedTuple):
+    """One SQP leg of a planned task."""
+
+    kind: str  # "entry", "band" or "goal"
+    goal: np.ndarray  # (6,) the target pose vector
+    constraints: tuple[FeatureConstraint, ...]
+    result: SQPResult
+
+
+class TaskPlan(NamedTuple):
+    """A planned task: the joint trajectory of every leg, and whether it succeeded."""
+
+    q: np.ndarray  # (T, 6) all legs' waypoints, end to end
+    legs: tuple[PlannedLeg, ...]
+    reached_far_end: bool
+    success: bool  # every leg converged and collision free (dense), and the far end reached
+    reason: str
+    seconds: float
+
+
+class LegSpec(NamedTuple):
+    """What one SQP leg is asked to do, before it is planned."""
+
+    kind: str
+    goal: np.ndarray  # (6,)
+    constraints: tuple[FeatureConstraint, ...]
+    path: np.ndarray  # (n, 6) the replay's poses for this leg (the initial guess)
+
+
+def leg_constraints(part: LearnedPartition, scale: float | None) -> tuple[FeatureConstraint, ...]:
+    """The partition's band as SQP constraints (``scale``: the replay's widening; None: dropped)."""
+    if part.columns.size == 0 or scale is None:
+        return ()
+    centre = part.band_centre
+    return tuple(
+        FeatureConstraint(TOOL_FEATURES[c], float(centre[k]), float(part.zeta[k] * scale))
+        for k, c in enumerate(part.columns)
+        if TOOL_FEATURES[c] != "collision"  # contact is the SQP's own clearance constraint
+    )
+
+
+def _partition(task: LearnedTask, j: int, finish: bool) -> LearnedPartition:
+    return task.finish if finish else task.partitions[j]
+
+
+def leg_specs(task: LearnedTask, pred: Prediction) -> list[LegSpec]:
+    """The SQP legs of a replay: one per replayed leg, two where it enters its band late."""
+    states = pred.roadmap.states[pred.visited]
+    feats = pred.roadmap.features[pred.visited]
+    owner = leg_of_step(pred)
+    specs = []
+    for j, leg in enumerate(pred.legs):
+        steps = np.flatnonzero(owner == j) + 1  # visited indices this leg moved to
+        if len(steps) == 0:
+            continue
+        first = steps[0] - 1
+        part = _partition(task, j, leg.finish)
+        cons = leg_constraints(part, leg.band_scale)
+        path = states[first : steps[-1] + 1]
+        if cons and not band_mask(feats[first : first + 1], part, leg.band_scale)[0]:
+            inside = np.flatnonzero(band_mask(feats[steps], part, leg.band_scale))
+            if len(inside) == 0:
+                cons = ()  # the replay never entered the band: plan it unconstrained
+            else:
+                cut = int(inside[0]) + 1
+                specs.append(LegSpec("entry", path[cut], (), path[: cut + 1]))
+                path = path[cut:]
+        specs.append(LegSpec("band" if cons else "goal", path[-1], cons, path))
+    return specs
+
+
+def _resample(q: np.ndarray, n: int) -> np.ndarray:
+    """``n`` configurations evenly spaced by index along ``q`` (linear interpolation)."""
+    t = np.linspace(0.0, len(q) - 1, n)
+    i = np.minimum(t.astype(int), len(q) - 2) if len(q) > 1 else np.zeros(n, int)
+    if len(q) == 1:
+        return np.repeat(q, n, axis=0)
+    w = (t - i)[:, None]
+    return (1 - w) * q[i] + w * q[i + 1]
+
+
+def _initial(kin, world: PipeWorld, spec: LegSpec, q_start, cfg: PlanConfig):
+    if cfg.init == "line":
+        return None
+    p, u = split(spec.path, world.weight)
+    q, ok = track_poses(kin, p, u, q_start)
+    if not ok.all():
+        return None  # IK lost the path: let the planner start from its straight line
+    q = np.vstack([q_start[None], q[1:]])
+    return _resample(q, cfg.n_waypoints)
+
+
+def plan_specs(
+    specs: list[LegSpec],
+    world: PipeWorld,
+    q0: np.ndarray,
+    cfg: PlanConfig,
+    scene: ArmScene,
+    kin: ArmKinematics,
+) -> TaskPlan:
+    """Plan legs one after another from ``q0``; stop at the first that fails."""
+    t0 = time.perf_counter()
+    q_now, qs, legs, reason = np.asarray(q0, float), [np.asarray(q0, float)[None]], [], ""
+    for spec in specs:
+        p, u = split(spec.goal, world.weight)
+        problem = LegProblem(
+            scene=scene,
+            kin=kin,
+            q0=q_now,
+            goal_position=p,
+            goal_axis=u,
+            constraints=spec.constraints,
+            pipe=world.pipe,
+            start=world.start_position,
+            n_waypoints=cfg.n_waypoints,
+            margin=cfg.margin,
+            initial=_initial(kin, world, spec, q_now, cfg),
+        )
+        result = plan_leg(problem, cfg.sqp)
+        legs.append(PlannedLeg(spec.kind, spec.goal, spec.constraints, result))
+        if not result.success:
+            reason = (
+                f"leg {len(legs)} ({spec.kind}): {result.reason or 'collision between waypoints'}"
+            )
+            break
+        qs.append(result.q[1:])
+        q_now = result.q[-1]
+    q = np.vstack(qs)
+    reached = _at_far_end(scene, world, q[-1], cfg.far_end_tolerance)
+    if not reason and not reached:
+        reason = "the last leg ends short of the far end"
+    success = not reason
+    return TaskPlan(q, tuple(legs), reached, success, reason, time.perf_counter() - t0)
+
+
+def _at_far_end(scene: ArmScene, world: PipeWorld, q, tolerance) -> bool:
+    p, u = scene.clamp_pose(q)
+    goal_p, goal_u = split(world.goal, world.weight)
+    angle = float(np.arccos(np.clip(np.dot(u, goal_u), -1.0, 1.0)))
+    return bool(np.linalg.norm(p - goal_p) <= tolerance[0] and angle <= tolerance[1])
+
+
+def plan_task(
+    task: LearnedTask,
+    world: PipeWorld,
+    q0: np.ndarray,
+    predict_cfg: PredictConfig,
+    cfg: PlanConfig | None = None,
+    scene: ArmScene | None = None,
+    kin: ArmKinematics | None = None,
+) -> tuple[TaskPlan, Prediction]:
+    """TO + a learned task (CBN-IRL with its constraints, BN-IRL without) from arm pose ``q0``.
+
+    ``world`` must start at the clamp pose of ``q0``; the replay maps the subgoals, the SQP
+    plans each leg. Returns the plan and the replay it came from.
+    """
+    cfg = cfg or PlanConfig()
+    cfg.validate()
+    scene = scene or ArmScene(world.pipe)
+    kin = kin or ArmKinematics()
+    pred = predict_pipe(task, world, predict_cfg)
+    if not pred.reached_goal:
+        plan = TaskPlan(np.asarray(q0)[None], (), False, False, "the replay did not reach", 0.0)
+        return plan, pred
+    return plan_specs(leg_specs(task, pred), world, q0, cfg, scene, kin), pred
+
+
+def plan_far_end(
+    world: PipeWorld,
+    q0: np.ndarray,
+    cfg: PlanConfig | None = None,
+    scene: ArmScene | None = None,
+    kin: ArmKinematics | None = None,
+) -> TaskPlan:
+    """TO + Human (the paper's hand-written baseline): one leg to the far end, aligned, with
+    clearance from pipe and table and nothing else."""
+    cfg = cfg or PlanConfig()
+    cfg.validate()
+    scene = scene or ArmScene(world.pipe)
+    kin = kin or ArmKinematics()
+    spec = LegSpec("goal", world.goal, (), np.vstack([world.start, world.goal]))
+    line = PlanConfig(cfg.n_waypoints, cfg.margin, "line", cfg.far_end_tolerance, cfg.sqp)
+    return plan_specs([spec], world, q0, line, scene, kin)

@@ -1,0 +1,79 @@
+"""TO + a learned task on a pipe: the replay's legs become SQP legs (entry legs where a band is
+entered late), a planned task holds its constraints and clearance, and ends at the far end."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cbnirl.analysis.fitjob import fit_world
+from cbnirl.analysis.predictjob import run_task
+from cbnirl.inference.arm_plan import PlanConfig, leg_specs, plan_far_end, plan_task
+from cbnirl.inference.arm_problem import arm_problem_config
+from cbnirl.inference.fit import FitConfig
+from cbnirl.inference.predict import PredictConfig
+from cbnirl.sim.arm_scene import ArmScene
+from cbnirl.sim.initial_poses import sample_initial_poses
+from cbnirl.sim.kinematics import ArmKinematics
+from cbnirl.sim.pipe_world import load_pipe_world, pipe_world
+from cbnirl.sim.pipes import pipe_features
+from cbnirl.sim.tool_roadmap import ToolRoadmapConfig
+from cbnirl.sim.tool_space import split
+
+ROADMAP = ToolRoadmapConfig(n_states=2500, seed=0)
+
+
+@pytest.fixture(scope="module")
+def task():
+    cfg = FitConfig(method="cbnirl-subsets", eta=0.001, chains=2, warmup=50, samples=150)
+    problem = arm_problem_config(roadmap=ROADMAP)
+    run = fit_world(load_pipe_world("straight"), None, problem, cfg, progress=False)
+    return run_task(run)
+
+
+@pytest.fixture(scope="module")
+def start():
+    world = load_pipe_world("straight")
+    poses = sample_initial_poses(world, 1, seed=5)
+    p, u = split(poses.states, world.weight)
+    return pipe_world(world.pipe, np.concatenate([p[0], u[0]])), poses.q[0]
+
+
+def test_leg_specs_chain_to_the_goal(task, start) -> None:
+    from cbnirl.inference.pipe_replay import predict_pipe
+
+    world, _ = start
+    pred = predict_pipe(task, world, PredictConfig(roadmap=ROADMAP))
+    specs = leg_specs(task, pred)
+    assert specs and np.allclose(specs[-1].goal, pred.roadmap.states[pred.visited[-1]])
+    for a, b in zip(specs[:-1], specs[1:], strict=True):
+        np.testing.assert_allclose(a.goal, b.path[0])  # each leg starts where the last ended
+    assert all(not s.constraints for s in specs if s.kind == "entry")
+
+
+def test_planned_task_holds_its_constraints(task, start) -> None:
+    world, q0 = start
+    scene, kin = ArmScene(world.pipe), ArmKinematics()
+    plan, _ = plan_task(task, world, q0, PredictConfig(roadmap=ROADMAP), PlanConfig(), scene, kin)
+    assert plan.legs, plan.reason
+    if plan.success:
+        assert plan.reached_far_end
+    for leg in plan.legs:
+        if not leg.result.success:
+            continue
+        assert leg.result.dense_collision_free
+        p, u = np.array([scene.clamp_pose(q) for q in leg.result.q]).transpose(1, 0, 2)
+        f = pipe_features(world.pipe, p, u, world.start_position)
+        names = ("progress", "distance_from_pipe", "centre_alignment", "relative_orientation")
+        for c in leg.constraints:
+            col = names.index(c.name)
+            assert (np.abs(f[1:, col] - c.f_hat) <= c.zeta + 1e-3).all(), c
+
+
+def test_human_baseline_reports_why_it_fails_or_reaches(start) -> None:
+    world, q0 = start
+    plan = plan_far_end(world, q0)
+    assert len(plan.legs) == 1
+    assert plan.success == (plan.reason == "")
+    if plan.success:
+        assert plan.reached_far_end and plan.legs[0].result.dense_collision_free
