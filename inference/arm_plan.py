@@ -27,9 +27,11 @@ from cbnirl.inference.pipe_replay import leg_of_step, predict_pipe
 from cbnirl.inference.predict import PredictConfig, Prediction, band_mask
 from cbnirl.inference.task import LearnedPartition, LearnedTask
 from cbnirl.sim.arm_scene import ArmScene
-from cbnirl.sim.ik import track_poses
+from cbnirl.sim.clamp import CLAMP_RADIUS, CLAMP_TUBE
+from cbnirl.sim.ik import tool_forward, track_poses
 from cbnirl.sim.kinematics import ArmKinematics
 from cbnirl.sim.pipe_world import TOOL_FEATURES, PipeWorld
+from cbnirl.sim.pipes import pipe_features
 from cbnirl.sim.sqp import FeatureConstraint, LegProblem, SQPConfig, SQPResult, plan_leg
 from cbnirl.sim.tool_space import split
 
@@ -78,9 +80,10 @@ class TaskPlan(NamedTuple):
     q: np.ndarray  # (T, 6) all legs' waypoints, end to end
     legs: tuple[PlannedLeg, ...]
     reached_far_end: bool
-    success: bool  # every leg converged and collision free (dense), and the far end reached
+    success: bool  # every leg converged and collision free (dense), far end reached, threaded
     reason: str
     seconds: float
+    threaded: bool = False  # from the opening on, the pipe passes through the ring
 
 
 class LegSpec(NamedTuple):
@@ -192,10 +195,42 @@ def plan_specs(
         q_now = result.q[-1]
     q = np.vstack(qs)
     reached = _at_far_end(scene, world, q[-1], cfg.far_end_tolerance)
+    threaded = is_threaded(kin, world, q)
     if not reason and not reached:
         reason = "the last leg ends short of the far end"
+    if not reason and not threaded:
+        reason = "the clamp reaches the far end without the pipe passing through it"
     success = not reason
-    return TaskPlan(q, tuple(legs), reached, success, reason, time.perf_counter() - t0)
+    seconds = time.perf_counter() - t0
+    return TaskPlan(q, tuple(legs), reached, success, reason, seconds, threaded)
+
+
+DENSE_STEP = 0.02  # rad of the largest joint motion between checked configurations
+
+
+def dense_path(q: np.ndarray, step: float = DENSE_STEP) -> np.ndarray:
+    """The joint path ``q (T, 6)`` interpolated so no joint moves more than ``step``."""
+    out = [q[:1]]
+    for a, b in zip(q[:-1], q[1:], strict=True):
+        n = max(1, int(np.ceil(np.max(np.abs(b - a)) / step)))
+        t = (np.arange(1, n + 1) / n)[:, None]
+        out.append(a + t * (b - a))
+    return np.vstack(out)
+
+
+def is_threaded(kin: ArmKinematics, world: PipeWorld, q: np.ndarray) -> bool:
+    """From the last dense pose before the opening (progress 0) on, while the clamp is along the
+    pipe, its centre stays within the ring's inner radius of the centre line (the pipe passes
+    through the ring); a path that never reaches the far end is not threaded."""
+    p, u = tool_forward(kin, dense_path(q))
+    f = pipe_features(world.pipe, p.numpy(), u.numpy(), world.start_position)
+    if f[-1, 0] < 1.0 - 1e-6:
+        return False
+    before = np.flatnonzero(f[:, 0] <= 0.0)
+    along = np.zeros(len(f), bool)
+    along[(before[-1] if len(before) else 0) :] = True
+    along &= f[:, 0] < 1.0
+    return bool((f[along, 2] < CLAMP_RADIUS - CLAMP_TUBE).all())
 
 
 def _at_far_end(scene: ArmScene, world: PipeWorld, q, tolerance) -> bool:
