@@ -67,6 +67,30 @@ def subgoal_positions(problem: Problem) -> np.ndarray:
     return np.asarray([first.get(int(s), len(obs)) for s in problem.subgoals], dtype=np.int64)
 
 
+LEG_RULES = ("majority", "own", "own+entry")
+
+
+def own_legs(problem: Problem, mode: Mode) -> list[ReplayLeg]:
+    """The mode's subgoals in demonstration order, each with its own partition's constraint and
+    members (rule ``"own"``).
+
+    For the arm's trajectory optimisation: a partition's band (the co-axial one of the clamp
+    task, say) holds on the observations it owns, even where they are a minority of a stretch,
+    and the planner enters a band before holding it (:mod:`cbnirl.inference.arm_plan`).
+    """
+    pos = subgoal_positions(problem)
+    rows = np.asarray([row for _, row in mode.partitions])
+    legs, seen = [], set()
+    for j in sorted(range(len(mode.partitions)), key=lambda j: (pos[mode.partitions[j][0]], j)):
+        g, row = mode.partitions[j]
+        if int(g) in seen:
+            continue
+        seen.add(int(g))
+        members = np.flatnonzero(rows[mode.assignment] == row)
+        legs.append(ReplayLeg(int(g), int(row), members))
+    return legs
+
+
 def replay_legs(problem: Problem, mode: Mode) -> list[ReplayLeg]:
     """The mode's subgoals in the order the demonstration reaches them, each with the
     constraint that was active on the stretch of demonstration leading to it.
@@ -124,9 +148,29 @@ def _partition(
     )
 
 
-def task_from_mode(problem: Problem, layout: ConstraintLayout, mode: Mode) -> LearnedTask:
+def _in_band(features: np.ndarray, part: LearnedPartition) -> bool:
+    return bool(np.all(np.abs(features[part.columns] - part.mean) <= part.zeta))
+
+
+def _entry(problem: Problem, part: LearnedPartition, members: np.ndarray):
+    """An unconstrained partition to where the demonstration entered ``part``'s band: the first
+    of its observations inside the band (rule ``"own+entry"``); None if none is."""
+    states = np.asarray(problem.obs_states)[np.sort(members)]
+    inside = np.all(
+        np.abs(problem.features[states][:, part.columns] - part.mean) <= part.zeta, axis=1
+    )
+    if not inside.any():
+        return None
+    features = np.asarray(problem.features[states[int(np.argmax(inside))]], float)
+    empty = np.zeros(0)
+    return LearnedPartition(features, np.zeros(0, np.int64), empty, empty, empty)
+
+
+def task_from_mode(
+    problem: Problem, layout: ConstraintLayout, mode: Mode, rule: str = "majority"
+) -> LearnedTask:
     """The posterior mode as a :class:`LearnedTask`, one partition per leg of
-    :func:`replay_legs`.
+    :func:`replay_legs` (``rule="majority"``, the default) or :func:`own_legs` (``"own"``).
 
     Parameters
     ----------
@@ -141,8 +185,22 @@ def task_from_mode(problem: Problem, layout: ConstraintLayout, mode: Mode) -> Le
     -------
     LearnedTask
     """
-    legs = replay_legs(problem, mode)
-    parts = tuple(_partition(problem, layout, leg.subgoal, leg.row, leg.members) for leg in legs)
+    if rule not in LEG_RULES:
+        raise ValueError(f"rule: expected one of {LEG_RULES}, got {rule!r}")
+    legs = replay_legs(problem, mode) if rule == "majority" else own_legs(problem, mode)
+    parts = []
+    before = np.asarray(problem.features[np.asarray(problem.obs_states)[0]], float)
+    for leg in legs:
+        part = _partition(problem, layout, leg.subgoal, leg.row, leg.members)
+        # The band is entered first where the leg starts outside it in the demonstration.
+        outside = part.columns.size and not _in_band(before, part)
+        if rule == "own+entry" and outside:
+            entry = _entry(problem, part, leg.members)
+            if entry is not None:
+                parts.append(entry)
+        parts.append(part)
+        before = part.subgoal_features
+    parts = tuple(parts)
     # The closing leg (used only if the replay ends short of the goal): the training goal under
     # the constraint of the demonstration's last observation.
     last_row = mode.partitions[int(mode.assignment[-1])][1]

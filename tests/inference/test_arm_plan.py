@@ -77,3 +77,26 @@ def test_human_baseline_reports_why_it_fails_or_reaches(start) -> None:
     assert plan.success == (plan.reason == "")
     if plan.success:
         assert plan.reached_far_end and plan.legs[0].result.dense_collision_free
+
+
+def test_own_entry_rule_enters_bands_first() -> None:
+    from cbnirl.inference.task import task_from_mode
+
+    cfg = FitConfig(method="cbnirl-subsets", eta=0.001, chains=2, warmup=50, samples=150, seed=3)
+    run = fit_world(
+        load_pipe_world("straight"), None, arm_problem_config(roadmap=ROADMAP), cfg, progress=False
+    )
+    own = task_from_mode(run.problem, run.layout, run.result.mode, "own")
+    entered = task_from_mode(run.problem, run.layout, run.result.mode, "own+entry")
+    assert len(entered.partitions) >= len(own.partitions)
+    constrained = [p for p in entered.partitions if p.columns.size]
+    assert len(constrained) == sum(1 for p in own.partitions if p.columns.size)
+    before = run.problem.features[run.problem.obs_states[0]]
+    for j, part in enumerate(entered.partitions):
+        if part.columns.size:
+            inside = np.all(np.abs(before[part.columns] - part.mean) <= part.zeta)
+            # a band the previous leg ends outside of is entered by an unconstrained leg
+            assert inside or (j > 0 and entered.partitions[j - 1].columns.size == 0)
+        before = part.subgoal_features
+    with pytest.raises(ValueError, match="rule"):
+        task_from_mode(run.problem, run.layout, run.result.mode, "bogus")
