@@ -18,7 +18,7 @@ space to the goal's IK solution, TrajOpt's usual start.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -44,7 +44,8 @@ class PlanConfig:
 
     Attributes
     ----------
-    n_waypoints : L of every SQP leg.
+    n_waypoints : L of every SQP leg; 0: one waypoint per replay state of the leg, between
+        ``min_waypoints`` and ``max_waypoints`` (long legs round bends need more).
     margin : least clearance (m) to pipe and table.
     init : ``"replay"`` or ``"line"`` (module docstring).
     far_end_tolerance : (m, rad): how close to the far end's pose the last waypoint must be.
@@ -52,6 +53,8 @@ class PlanConfig:
     """
 
     n_waypoints: int = 20
+    min_waypoints: int = 8
+    max_waypoints: int = 40
     margin: float = 0.01
     init: str = "replay"
     far_end_tolerance: tuple[float, float] = (0.01, 0.1)
@@ -61,8 +64,8 @@ class PlanConfig:
         """Raise ValueError naming a bad field."""
         if self.init not in INITS:
             raise ValueError(f"init: expected one of {INITS}, got {self.init!r}")
-        if self.n_waypoints < 2:
-            raise ValueError(f"n_waypoints: expected >= 2, got {self.n_waypoints}")
+        if self.n_waypoints != 0 and self.n_waypoints < 2:
+            raise ValueError(f"n_waypoints: expected 0 or >= 2, got {self.n_waypoints}")
 
 
 class PlannedLeg(NamedTuple):
@@ -147,6 +150,13 @@ def _resample(q: np.ndarray, n: int) -> np.ndarray:
     return (1 - w) * q[i] + w * q[i + 1]
 
 
+def waypoints(spec: LegSpec, cfg: PlanConfig) -> int:
+    """L of a leg: fixed, or one per replay state within bounds."""
+    if cfg.n_waypoints:
+        return cfg.n_waypoints
+    return int(np.clip(len(spec.path), cfg.min_waypoints, cfg.max_waypoints))
+
+
 def _initial(kin, world: PipeWorld, spec: LegSpec, q_start, cfg: PlanConfig):
     if cfg.init == "line":
         return None
@@ -155,7 +165,7 @@ def _initial(kin, world: PipeWorld, spec: LegSpec, q_start, cfg: PlanConfig):
     if not ok.all():
         return None  # IK lost the path: let the planner start from its straight line
     q = np.vstack([q_start[None], q[1:]])
-    return _resample(q, cfg.n_waypoints)
+    return _resample(q, waypoints(spec, cfg))
 
 
 def plan_specs(
@@ -180,7 +190,7 @@ def plan_specs(
             constraints=spec.constraints,
             pipe=world.pipe,
             start=world.start_position,
-            n_waypoints=cfg.n_waypoints,
+            n_waypoints=waypoints(spec, cfg),
             margin=cfg.margin,
             initial=_initial(kin, world, spec, q_now, cfg),
         )
@@ -279,5 +289,5 @@ def plan_far_end(
     scene = scene or ArmScene(world.pipe)
     kin = kin or ArmKinematics()
     spec = LegSpec("goal", world.goal, (), np.vstack([world.start, world.goal]))
-    line = PlanConfig(cfg.n_waypoints, cfg.margin, "line", cfg.far_end_tolerance, cfg.sqp)
+    line = replace(cfg, init="line")
     return plan_specs([spec], world, q0, line, scene, kin)
