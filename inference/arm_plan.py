@@ -46,16 +46,18 @@ class PlanConfig:
     ----------
     n_waypoints : L of every SQP leg; 0: one waypoint per replay state of the leg, between
         ``min_waypoints`` and ``max_waypoints`` (long legs round bends need more).
-    margin : least clearance (m) to pipe and table.
+    margin : least clearance (m) to pipe and table. 4 mm: the ring clears the pipe by 2 cm when
+        centred, and a learned co-axial band lets its centre stray about 1.2 cm, so a 1 cm
+        margin contradicts the band (measured: the band legs then fail on the margin alone).
     init : ``"replay"`` or ``"line"`` (module docstring).
     far_end_tolerance : (m, rad): how close to the far end's pose the last waypoint must be.
     sqp : the SQP settings.
     """
 
-    n_waypoints: int = 20
+    n_waypoints: int = 0
     min_waypoints: int = 8
     max_waypoints: int = 40
-    margin: float = 0.01
+    margin: float = 0.004
     init: str = "replay"
     far_end_tolerance: tuple[float, float] = (0.01, 0.1)
     sqp: SQPConfig = field(default_factory=SQPConfig)
