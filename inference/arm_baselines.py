@@ -13,7 +13,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from cbnirl.inference.arm_plan import TaskPlan, _at_far_end, dense_path, is_threaded
 from cbnirl.sim.arm_scene import ArmScene
-from cbnirl.sim.ik import track_poses
+from cbnirl.sim.ik import home_posture, track_poses
 from cbnirl.sim.kinematics import ArmKinematics
 from cbnirl.sim.pipe_world import PipeWorld
 from cbnirl.sim.tool_roadmap import ToolRoadmap, ToolRoadmapConfig, build_tool_roadmap
@@ -71,7 +71,7 @@ def plan_dijkstra(
     if path is None:
         return TaskPlan(q0[None], (), False, False, "no collision-free roadmap path", 0.0)
     p, u = split(rm.states[path], world.weight)
-    q, ok = track_poses(kin, p, u, q0)
+    q, ok = track_poses(kin, p, u, q0, posture=home_posture(kin, u))
     q = np.vstack([q0[None], q[1:]])
     reason = "" if ok.all() else f"inverse kinematics lost the path at pose {int(np.argmin(ok))}"
     if not reason and any(scene.in_collision(c) for c in dense_path(q)):

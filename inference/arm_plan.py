@@ -28,7 +28,7 @@ from cbnirl.inference.predict import PredictConfig, Prediction, band_mask
 from cbnirl.inference.task import LearnedPartition, LearnedTask
 from cbnirl.sim.arm_scene import ArmScene
 from cbnirl.sim.clamp import CLAMP_RADIUS, CLAMP_TUBE
-from cbnirl.sim.ik import tool_forward, track_poses
+from cbnirl.sim.ik import home_posture, tool_forward, track_poses
 from cbnirl.sim.kinematics import ArmKinematics
 from cbnirl.sim.pipe_world import TOOL_FEATURES, PipeWorld
 from cbnirl.sim.pipes import pipe_features
@@ -163,7 +163,7 @@ def _initial(kin, world: PipeWorld, spec: LegSpec, q_start, cfg: PlanConfig):
     if cfg.init == "line":
         return None
     p, u = split(spec.path, world.weight)
-    q, ok = track_poses(kin, p, u, q_start)
+    q, ok = track_poses(kin, p, u, q_start, posture=home_posture(kin, u))
     if not ok.all():
         return None  # IK lost the path: let the planner start from its straight line
     q = np.vstack([q_start[None], q[1:]])

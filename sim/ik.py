@@ -8,6 +8,14 @@ order, and still pulling when u points away from the target). The angular rows o
 are projected onto the plane normal to u, so no step is asked to hold the roll: it stays free for
 the joints to use. Joint limits are enforced by clipping; targets not reached from ``q0`` are
 retried from random configurations.
+
+A 5D target leaves the arm one redundant DOF (the roll about the ring axis), which plain DLS
+resolves by its minimum-norm steps: along a tracked path the roll drifts wherever those take
+it, and the links can end up in the table or the pipe though the clamp is clear. The optional
+``posture`` of :func:`solve_ik` and :func:`track_poses` adds a move towards a preferred
+configuration in the null space of the task Jacobian (invisible to the clamp's pose to first
+order), so the roll is chosen, not left to drift; :func:`home_posture` gives an elbow-up,
+tool-down posture for a ring axis.
 """
 
 from __future__ import annotations
@@ -17,15 +25,21 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from cbnirl.sim.arm_scene import CLAMP_MOUNT
+from cbnirl.sim.arm_scene import CLAMP_MOUNT, HOME_Q
 from cbnirl.sim.kinematics import ArmKinematics
 from cbnirl.sim.ur5e import UR5E_LIMITS
 
 DAMPING = 1e-4  # lambda, in (m or rad)^2: small, the error is clipped instead (MAX_STEP)
 MAX_STEP = (0.1, 0.5)  # largest position (m) and angle (rad) error one step aims at
 PATIENCE = 25  # iterations without a 1 % improvement before an attempt is given up
+POSTURE_GAIN = 1.0  # default share of the (null-space) posture error removed per full step
+POSTURE_MAX_STEP = 0.2  # rad: the largest null-space posture move of one step
+# Task errors (m, rad) at which the posture move has its full gain; below, it shrinks in
+# proportion (see _null_space_step).
+POSTURE_FADE = (0.1, 0.5)
 _LOWER = torch.tensor([lo for lo, _ in UR5E_LIMITS], dtype=torch.float64)
 _UPPER = torch.tensor([hi for _, hi in UR5E_LIMITS], dtype=torch.float64)
+_WRAP = (_UPPER - _LOWER) >= 2 * np.pi - 1e-9  # joints turning a full turn: posture mod 2 pi
 
 
 class IKResult(NamedTuple):
@@ -89,21 +103,105 @@ def _clip_norm(e: torch.Tensor, limit: float) -> torch.Tensor:
     return e * (limit / norm.clamp_min(limit))
 
 
+def _posture_error(q: torch.Tensor, posture: torch.Tensor) -> torch.Tensor:
+    """``posture - q`` (B, 6), the nearest equivalent angle on joints that turn a full turn
+    (``q`` and ``q + 2 pi`` are the same arm there; without the wrap a pull across a whole turn
+    would be asked for)."""
+    diff = posture - q
+    wrapped = torch.remainder(diff + np.pi, 2 * np.pi) - np.pi
+    return torch.where(_WRAP, wrapped, diff)
+
+
+def posture_distance(q: np.ndarray, posture: np.ndarray) -> np.ndarray:
+    """Joint-space distances ``(B,)`` (rad) from ``q (B, 6)`` to ``posture (6,)`` or ``(B, 6)``,
+    modulo 2 pi on joints that turn a full turn: what the posture term of :func:`solve_ik`
+    lowers."""
+    q, posture = _as_batch(q, 6), _as_batch(posture, 6)
+    return torch.linalg.norm(_posture_error(q, posture), dim=1).numpy()
+
+
+def home_posture(kin: ArmKinematics, u: np.ndarray) -> np.ndarray:
+    """Home postures ``(B, 6)`` for clamp axes ``u (B, 3)``: :data:`~cbnirl.sim.arm_scene.HOME_Q`
+    with the last joint turned so that the ring axis there points along ``u``'s horizontal part.
+
+    At HOME_Q the tool points down (the handle stands above the ring, the arm above both) and
+    the ring axis is horizontal, along -y; the last joint turns it about the vertical tool axis.
+    The built-in pipes run along +y from their openings, so a pull towards HOME_Q itself would
+    pull the wrist to turn the ring over; turned to ``u``'s azimuth, the posture keeps the
+    handle up whichever way the ring faces. For a vertical ``u`` (no azimuth) it is HOME_Q.
+    """
+    u = np.asarray(u, float).reshape(-1, 3)
+    u_home = tool_forward(kin, HOME_Q[None])[1].numpy()[0]
+    # A turn of q6 by theta turns the ring axis by -theta about z (the tool axis points down).
+    turn = np.arctan2(u_home[1], u_home[0]) - np.arctan2(u[:, 1], u[:, 0])
+    turn = np.where(np.hypot(u[:, 0], u[:, 1]) > 1e-9, turn, 0.0)
+    out = np.tile(HOME_Q, (len(u), 1))
+    out[:, 5] = np.remainder(HOME_Q[5] + turn + np.pi, 2 * np.pi) - np.pi
+    return out
+
+
+def _null_space_step(
+    jac: torch.Tensor,
+    axis: torch.Tensor,
+    q: torch.Tensor,
+    posture: torch.Tensor,
+    gain: float,
+    fade: torch.Tensor,
+) -> torch.Tensor:
+    """``(I - J^+ J) fade gain (posture - q)`` (B, 6), J the 5-row task Jacobian: the position
+    rows and the angular rows along two directions normal to the ring axis ``axis``; ``fade``
+    (B,) in [0, 1] scales the move down as the task error vanishes.
+
+    The 6-row Jacobian of :func:`_dls_step` (angular rows projected normal to u) has the same
+    row space, so this move is invisible to the task to first order: the task error converges
+    as without it, while the free DOF (the roll about the ring axis, which the 5D pose leaves
+    to the arm) drifts towards the posture. It cannot change the IK branch (elbow, wrist), only
+    move along the self-motion of the branch the solver is on.
+
+    Why the fade: a null-space move changes the pose at second order (the self-motion is
+    curved), so a move of constant gain holds the task error near ``c |move|^2``, above a tight
+    tolerance for dozens of steps (measured: attempts stalled at 1e-5 m to 4e-5 m, and a pose
+    tracked from the previous one moved its joints by 1 to 2 rad in the null space). Scaled by
+    the task error, the move goes with the clamp's motion (a tracked pose drifts in proportion
+    to the step to it, whatever the spacing of the path) and vanishes at the target, where the
+    steps are plain DLS again; a start already at the target stays where it is.
+    """
+    a = _perpendicular(axis)
+    b = torch.cross(axis, a, dim=1)
+    basis = torch.stack([a, b], dim=1)  # (B, 2, 3)
+    j5 = torch.cat([jac[:, :3], basis @ jac[:, 3:]], dim=1)  # (B, 5, 6)
+    eye = torch.eye(6, dtype=q.dtype)
+    null = eye - torch.linalg.pinv(j5) @ j5
+    move = (gain * fade)[:, None] * _posture_error(q, posture)
+    return _clip_norm((null @ move[:, :, None])[:, :, 0], POSTURE_MAX_STEP)
+
+
 def _dls_step(
-    kin: ArmKinematics, q: torch.Tensor, p: torch.Tensor, u: torch.Tensor, damping: float
+    kin: ArmKinematics,
+    q: torch.Tensor,
+    p: torch.Tensor,
+    u: torch.Tensor,
+    damping: float,
+    posture: torch.Tensor | None = None,
+    gain: float = 0.0,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """One damped least-squares step: the new q and the errors (position, angle) before it."""
+    """One damped least-squares step (plus the null-space posture move, if ``posture`` is
+    given): the new q and the errors (position, angle) before it."""
     jac, pose = kin.tool_jacobian(q, CLAMP_MOUNT)
     here, axis = pose[:, :3, 3], pose[:, :3, 2]
     e_pos, e_ang = p - here, _axis_error(axis, u)
     error = torch.cat([_clip_norm(e_pos, MAX_STEP[0]), _clip_norm(e_ang, MAX_STEP[1])], dim=1)
     # Angular rows projected normal to u: the roll about u is left free.
     proj = torch.eye(3, dtype=q.dtype) - axis[:, :, None] * axis[:, None, :]
-    jac = torch.cat([jac[:, :3], proj @ jac[:, 3:]], dim=1)
-    gram = jac @ jac.transpose(1, 2) + damping * torch.eye(6, dtype=q.dtype)
-    dq = (jac.transpose(1, 2) @ torch.linalg.solve(gram, error[:, :, None]))[:, :, 0]
+    task = torch.cat([jac[:, :3], proj @ jac[:, 3:]], dim=1)
+    gram = task @ task.transpose(1, 2) + damping * torch.eye(6, dtype=q.dtype)
+    dq = (task.transpose(1, 2) @ torch.linalg.solve(gram, error[:, :, None]))[:, :, 0]
+    pos_err, ang_err = torch.linalg.norm(e_pos, dim=1), _angle(axis, u)
+    if posture is not None:
+        fade = torch.clamp(pos_err / POSTURE_FADE[0] + ang_err / POSTURE_FADE[1], max=1.0)
+        dq = dq + _null_space_step(jac, axis, q, posture, gain, fade)
     q_new = torch.clamp(q + dq, _LOWER, _UPPER)
-    return q_new, torch.linalg.norm(e_pos, dim=1), _angle(axis, u)
+    return q_new, pos_err, ang_err
 
 
 def _attempt(
@@ -114,8 +212,11 @@ def _attempt(
     max_iter: int,
     damping: float,
     tol: tuple[float, float],
+    posture: torch.Tensor | None = None,
+    gain: float = 0.0,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """DLS from ``q`` for all targets at once, each frozen once converged or stalled.
+    """DLS from ``q`` for all targets at once, each frozen once converged or stalled;
+    ``posture (B, 6)``, if given, adds the null-space move of :func:`_null_space_step`.
 
     Returns the best q of each target, its position and angle errors, and the iterations used.
     """
@@ -125,21 +226,66 @@ def _attempt(
     iterations, since = torch.zeros(n, dtype=torch.long), torch.zeros(n, dtype=torch.long)
     active = torch.arange(n)
     for _ in range(max_iter + 1):
-        q_new, e_pos, e_ang = _dls_step(kin, q[active], p[active], u[active], damping)
+        pull = None if posture is None else posture[active]
+        q_new, e_pos, e_ang = _dls_step(kin, q[active], p[active], u[active], damping, pull, gain)
         # Errors are those of q[active] (before the step): score and keep that q.
         score = e_pos / tol[0] + e_ang / tol[1]
-        better = score < 0.99 * best_score[active]
+        reached = (e_pos <= tol[0]) & (e_ang <= tol[1])
+        # A q within tolerance is kept even if its score is not the lowest seen (the posture
+        # move can trade one error for the other on the way): it ends the attempt.
+        better = (score < 0.99 * best_score[active]) | reached
         idx = active[better]
         best_q[idx], best_pos[idx], best_ang[idx] = q[idx], e_pos[better], e_ang[better]
         best_score[idx] = score[better]
         since[active] = torch.where(better, 0, since[active] + 1)
         q[active] = q_new
-        done = ((e_pos <= tol[0]) & (e_ang <= tol[1])) | (since[active] > PATIENCE)
+        done = reached | (since[active] > PATIENCE)
         active = active[~done]
         if len(active) == 0:
             break
         iterations[active] += 1
     return best_q, best_pos, best_ang, iterations
+
+
+def _better(pos_a, ang_a, pos_b, ang_b, tol: tuple[float, float]) -> torch.Tensor:
+    """Where answer a beats answer b: a is within tolerance, or else has the lower score."""
+    reached = (pos_a <= tol[0]) & (ang_a <= tol[1])
+    return reached | (pos_a / tol[0] + ang_a / tol[1] < pos_b / tol[0] + ang_b / tol[1])
+
+
+def _attempt_with_posture(
+    kin: ArmKinematics,
+    p: torch.Tensor,
+    u: torch.Tensor,
+    q: torch.Tensor,
+    max_iter: int,
+    damping: float,
+    tol: tuple[float, float],
+    posture: torch.Tensor | None,
+    gain: float,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """:func:`_attempt` with the posture move, then plain DLS from its answer where that is
+    not within tolerance: while the posture move is large its second-order effect on the pose
+    can hold the task error just above a tight tolerance (the attempt then stalls); without
+    it the task converges in a step or two from there."""
+    out = _attempt(kin, p, u, q, max_iter, damping, tol, posture, gain)
+    if posture is None:
+        return out
+    q, e_pos, e_ang, iterations = out
+    todo = torch.nonzero((e_pos > tol[0]) | (e_ang > tol[1]))[:, 0]
+    if len(todo):
+        q_r, pos_r, ang_r, it_r = _attempt(kin, p[todo], u[todo], q[todo], max_iter, damping, tol)
+        iterations[todo] += it_r
+        better = _better(pos_r, ang_r, e_pos[todo], e_ang[todo], tol)
+        idx = todo[better]
+        q[idx], e_pos[idx], e_ang[idx] = q_r[better], pos_r[better], ang_r[better]
+    return q, e_pos, e_ang, iterations
+
+
+def random_configurations(rng: np.random.Generator, n: int) -> np.ndarray:
+    """``n`` random joint configurations ``(n, 6)`` within the limits, as IK restarts draw them
+    (uniform in +-pi on the joints that turn further)."""
+    return _random_q(rng, n).numpy()
 
 
 def _random_q(rng: np.random.Generator, n: int) -> torch.Tensor:
@@ -160,6 +306,8 @@ def solve_ik(
     tol_ang: float = 1e-4,
     restarts: int = 5,
     rng: np.random.Generator | None = None,
+    posture: np.ndarray | None = None,
+    posture_gain: float = POSTURE_GAIN,
 ) -> IKResult:
     """Joint angles putting the clamp centre at ``p`` with its ring axis along ``u``.
 
@@ -183,6 +331,21 @@ def solve_ik(
         Further attempts, from random configurations, for the targets not reached.
     rng : numpy.random.Generator, optional
         Draws the restarts (default: seeded with 0, so results repeat).
+    posture : array (B, 6) or (6,), optional
+        A preferred configuration (e.g. :func:`home_posture` of the targets, or
+        :data:`~cbnirl.sim.arm_scene.HOME_Q`). Each step then adds
+        ``(I - J^+ J) f posture_gain (posture - q)``, J the 5-row task Jacobian: a move in its
+        null space, so the task error converges as without it (to first order the move does
+        not change the clamp's pose) while the one joint-space DOF the 5D pose leaves free,
+        the roll about the ring axis, drifts towards the posture. ``f = min(1, |e_p| / 0.1 m +
+        angle / 0.5 rad)`` (:data:`POSTURE_FADE`) fades the move out as the task converges
+        (see :func:`_null_space_step` for why); the posture error is taken modulo 2 pi on
+        joints that turn a full turn, and each move is capped at :data:`POSTURE_MAX_STEP`.
+        An attempt still stops at tolerance; one that stalls just above it is finished by
+        plain DLS. The posture cannot change the IK branch (elbow, wrist): the start does.
+        Default: none (plain DLS, the results as without the argument).
+    posture_gain : float
+        The share of the projected posture error removed by a step at full fade, in (0, 1].
 
     Returns
     -------
@@ -197,16 +360,23 @@ def solve_ik(
     q = torch.clamp(_as_batch(q0, 6).expand(n, 6).clone(), _LOWER, _UPPER)
     rng = np.random.default_rng(0) if rng is None else rng
     tol = (tol_pos, tol_ang)
-    q, e_pos, e_ang, iterations = _attempt(kin, p, u, q, max_iter, damping, tol)
+    pull = None if posture is None else _as_batch(posture, 6).expand(n, 6)
+    q, e_pos, e_ang, iterations = _attempt_with_posture(
+        kin, p, u, q, max_iter, damping, tol, pull, posture_gain
+    )
     for _ in range(restarts):
         todo = torch.nonzero((e_pos > tol_pos) | (e_ang > tol_ang))[:, 0]
         if len(todo) == 0:
             break
         start = _random_q(rng, len(todo))
-        q_r, pos_r, ang_r, it_r = _attempt(kin, p[todo], u[todo], start, max_iter, damping, tol)
+        pull_r = None if pull is None else pull[todo]
+        q_r, pos_r, ang_r, it_r = _attempt_with_posture(
+            kin, p[todo], u[todo], start, max_iter, damping, tol, pull_r, posture_gain
+        )
         iterations[todo] += it_r
-        # Keep a restart's answer only where it beats the previous one.
-        better = pos_r / tol_pos + ang_r / tol_ang < e_pos[todo] / tol_pos + e_ang[todo] / tol_ang
+        # Keep a restart's answer where it is within tolerance (the previous one is not) or
+        # else beats the previous one.
+        better = _better(pos_r, ang_r, e_pos[todo], e_ang[todo], tol)
         idx = todo[better]
         q[idx], e_pos[idx], e_ang[idx] = q_r[better], pos_r[better], ang_r[better]
     success = (e_pos <= tol_pos) & (e_ang <= tol_ang)
@@ -218,6 +388,7 @@ def track_poses(
     p: np.ndarray,
     u: np.ndarray,
     q0: np.ndarray,
+    posture: np.ndarray | None = None,
     **options,
 ) -> tuple[np.ndarray, np.ndarray]:
     """An arm path for a tool path: each pose solved from the previous solution.
@@ -230,9 +401,14 @@ def track_poses(
         Clamp centres and ring axes along the path.
     q0 : array (6,)
         The configuration before the first pose.
+    posture : array (6,) or (T, 6), optional
+        The preferred configuration (one for all poses, or one per pose), passed to
+        :func:`solve_ik`: the free roll drifts towards it along the path, by a share of the
+        (null-space) posture error in proportion to each step of the path, which keeps the
+        arm path continuous. Default: none (plain DLS, as before).
     **options
-        Passed to :func:`solve_ik`; ``restarts`` defaults to 0 here, since a random restart
-        would jump to another branch of solutions.
+        Passed to :func:`solve_ik` (e.g. ``posture_gain``); ``restarts`` defaults to 0 here,
+        since a random restart would jump to another branch of solutions.
 
     Returns
     -------
@@ -245,8 +421,11 @@ def track_poses(
     p, u = np.asarray(p, float).reshape(-1, 3), np.asarray(u, float).reshape(-1, 3)
     q_prev = np.asarray(q0, float).reshape(6)
     out, ok = np.zeros((len(p), 6)), np.zeros(len(p), dtype=bool)
+    if posture is not None:
+        posture = np.array(np.broadcast_to(np.asarray(posture, float), (len(p), 6)))
     for t in range(len(p)):
-        res = solve_ik(kin, p[t], u[t], q_prev, **options)
+        pull = None if posture is None else posture[t]
+        res = solve_ik(kin, p[t], u[t], q_prev, posture=pull, **options)
         out[t], ok[t] = res.q[0], res.success[0]
         if ok[t]:  # a failed pose is no good start for the next one
             q_prev = out[t]

@@ -5,8 +5,23 @@ A pose is drawn uniformly: the clamp centre in a box about the pipe's opening (`
 on every side, clipped above the table), the ring axis uniformly on the hemisphere that faces
 along the pipe's first direction (a ring entering the pipe backwards is the same ring, but
 the arm would have to turn it over). It is kept when the clamp touches nothing, inverse
-kinematics reaches it from the home configuration (or a random restart) and the arm there
-touches nothing either (pipe, table, itself).
+kinematics reaches it from the home posture or a random start, and the arm there touches
+nothing either (pipe, table, itself).
+
+The arm configuration matters beyond the pose: an arm path tracked from it (inverse kinematics
+along a clamp path) stays on its IK branch, and one that starts elbow down, wrist up or with the
+forearm by the pipe tends to sweep its links through the table or the pipe. So each pose is
+solved from several starts (the home posture and :data:`RESTARTS` random ones), each with the
+null-space posture term of :func:`~cbnirl.sim.ik.solve_ik` pulling the free roll towards the
+home posture (:func:`~cbnirl.sim.ik.home_posture`: HOME_Q, elbow up and tool down, with the
+ring axis turned to the pose's), and of the collision-free solutions the one closest to the
+home posture is kept among those with at least :data:`MIN_CLEARANCE` between the arm and the
+table, the pipe and itself (if none has, the one with the largest clearance).
+
+Measured with the Dijkstra baseline (64 poses, 16 on each built-in pipe, arm paths tracked with
+the posture term): preferring the largest clearance (capped at 5 cm) left 10 arm paths
+colliding, preferring the closest to the home posture 4, closest with a 1 cm floor 5; the
+clearance at the start says little about the path, the branch says much.
 """
 
 from __future__ import annotations
@@ -15,13 +30,16 @@ from typing import NamedTuple
 
 import numpy as np
 
-from cbnirl.sim.arm_scene import HOME_Q, ArmScene
-from cbnirl.sim.ik import solve_ik
+from cbnirl.sim.arm_scene import ArmScene
+from cbnirl.sim.collision_distance import CollisionDistance
+from cbnirl.sim.ik import home_posture, posture_distance, random_configurations, solve_ik
 from cbnirl.sim.kinematics import ArmKinematics
 from cbnirl.sim.pipe_world import PipeWorld
 from cbnirl.sim.tool_space import embed, unit
 
 MIN_HEIGHT = 0.08  # metres above the table top for a clamp centre
+RESTARTS = 3  # random IK starts per candidate pose, besides the home posture
+MIN_CLEARANCE = 0.01  # m: arm solutions at least this clear rank by closeness to home alone
 
 
 class InitialPoses(NamedTuple):
@@ -43,6 +61,61 @@ def _candidates(world: PipeWorld, n: int, half_width: float, rng: np.random.Gene
     return p, u
 
 
+def _ring_geoms(model) -> np.ndarray:
+    """Which geoms make the clamp's ring (on the clamp's body, the handle excepted):
+    ``(ngeom,)`` bool."""
+    on_clamp = model.geom_bodyid == model.body("clamp").id
+    return on_clamp & (np.arange(model.ngeom) != model.geom("handle").id)
+
+
+def arm_clearance(distance: CollisionDistance, q: np.ndarray) -> float:
+    """The smallest signed distance (m) at ``q`` between the arm (links and the clamp's handle)
+    and the table, the pipe or itself, capped at ``distance.cutoff``. The ring against table or
+    pipe is left out: the pose fixes it (the ring is symmetric about its axis), the same for
+    every arm configuration reaching the pose; the handle turns with the free roll."""
+    rows = distance.query(q, gradient=False)
+    ring, static = _ring_geoms(distance.model), distance.static
+    fixed = (ring[rows.geom1] & static[rows.geom2]) | (ring[rows.geom2] & static[rows.geom1])
+    return float(min(rows.distance[~fixed].min(initial=distance.cutoff), distance.cutoff))
+
+
+def _arm_configurations(
+    kin: ArmKinematics,
+    scene: ArmScene,
+    distance: CollisionDistance,
+    p: np.ndarray,
+    u: np.ndarray,
+    rng: np.random.Generator,
+) -> list[np.ndarray | None]:
+    """For each pose ``(p, u)``, of the collision-free IK solutions from the home posture and
+    :data:`RESTARTS` random starts (all with the posture term towards the home posture), the
+    one closest to the home posture among those at least ``distance.cutoff`` clear (else the
+    clearest); None where no start gives one."""
+    m = len(p)
+    home = np.tile(home_posture(kin, u), (RESTARTS + 1, 1))
+    starts = np.vstack([home[:m], random_configurations(rng, RESTARTS * m)])
+    ik = solve_ik(
+        kin,
+        np.tile(p, (RESTARTS + 1, 1)),
+        np.tile(u, (RESTARTS + 1, 1)),
+        starts,
+        restarts=0,
+        posture=home,
+    )
+    to_home = posture_distance(ik.q, home)
+    out: list[np.ndarray | None] = []
+    for j in range(m):
+        best, best_key = None, None
+        for i in range(j, len(starts), m):
+            if not ik.success[i] or scene.in_collision(ik.q[i]):
+                continue
+            key = (arm_clearance(distance, ik.q[i]), -to_home[i])
+            if best_key is None or key > best_key:
+                best, best_key = ik.q[i], key
+        out.append(best)
+    return out
+
+
 def sample_initial_poses(
     world: PipeWorld,
     n: int,
@@ -52,7 +125,8 @@ def sample_initial_poses(
     kin: ArmKinematics | None = None,
     scene: ArmScene | None = None,
 ) -> InitialPoses:
-    """``n`` reachable, collision-free initial clamp poses about the opening of ``world``.
+    """``n`` reachable, collision-free initial clamp poses about the opening of ``world``, each
+    with the arm configuration chosen as the module docstring says (near the home posture).
 
     Parameters
     ----------
@@ -65,6 +139,9 @@ def sample_initial_poses(
         Half the side of the box about the opening that centres are drawn from (m).
     max_draws : int
         Give up after ``max_draws x n`` candidates.
+    kin : ArmKinematics, optional
+    scene : ArmScene, optional
+        The arm scene of ``world`` (built if not given).
 
     Raises
     ------
@@ -74,6 +151,7 @@ def sample_initial_poses(
     rng = np.random.default_rng(seed)
     kin = kin or ArmKinematics()
     scene = scene or ArmScene(world.pipe)
+    distance = CollisionDistance(scene, cutoff=MIN_CLEARANCE)
     states, qs, drawn = [], [], 0
     while len(states) < n and drawn < max_draws * n:
         batch = max(2 * (n - len(states)), 8)
@@ -83,11 +161,10 @@ def sample_initial_poses(
         if not free.any():
             continue
         p, u = p[free], u[free]
-        ik = solve_ik(kin, p, u, HOME_Q[None], restarts=3, rng=rng)
-        for j in np.flatnonzero(ik.success):
-            if not scene.in_collision(ik.q[j]):
+        for j, q in enumerate(_arm_configurations(kin, scene, distance, p, u, rng)):
+            if q is not None:
                 states.append(embed(p[j], u[j], world.weight))
-                qs.append(ik.q[j])
+                qs.append(q)
     if len(states) < n:
         raise RuntimeError(
             f"{world.name}: only {len(states)} of {n} initial poses found in {drawn} draws "

@@ -1,12 +1,17 @@
-"""Random initial clamp poses: reproducible, inside the box, collision free, reached by the arm."""
+"""Random initial clamp poses: reproducible, inside the box, collision free, reached by the arm;
+the arm elbow up with the tool down (near the home posture); the arm clearance agrees with the
+collision check."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from cbnirl.sim.arm_scene import ArmScene
-from cbnirl.sim.initial_poses import MIN_HEIGHT, sample_initial_poses
+from cbnirl.sim.arm_scene import HOME_Q, ArmScene
+from cbnirl.sim.collision_distance import CollisionDistance
+from cbnirl.sim.ik import home_posture, posture_distance
+from cbnirl.sim.initial_poses import MIN_HEIGHT, arm_clearance, sample_initial_poses
+from cbnirl.sim.kinematics import ArmKinematics
 from cbnirl.sim.pipe_world import load_pipe_world
 from cbnirl.sim.tool_space import split
 
@@ -29,9 +34,38 @@ def test_poses_are_free_reachable_and_repeatable(name: str) -> None:
         np.testing.assert_allclose(got_p, pj, atol=1e-4)
         np.testing.assert_allclose(got_u, uj, atol=1e-3)
         assert not scene.in_collision(q)
+    # Tool down (the flange's z axis, from flange to clamp, points below the horizon: the
+    # handle stands above the ring) for every pose; the first IK cut had it for about half.
+    kin = ArmKinematics()
+    assert (kin.forward(poses.q).numpy()[:, 2, 2] < 0).all()
+    # Measured 1.6 rad on average (the first cut: 2.9 to 3.0).
+    assert posture_distance(poses.q, home_posture(kin, u)).mean() < 2.2
 
 
 def test_impossible_box_gives_up_with_a_message() -> None:
     world = load_pipe_world("straight")
     with pytest.raises(RuntimeError, match="initial poses"):
         sample_initial_poses(world, 5, seed=0, half_width=1e-4, max_draws=2)
+
+
+def _ring_on_environment(a: str, b: str) -> bool:
+    ring = {a, b} & {f"clamp{i}" for i in range(64)}
+    env = {n for n in (a, b) if n == "table" or n.startswith("pipe")}
+    return bool(ring) and bool(env)
+
+
+def test_arm_clearance_agrees_with_the_collision_check() -> None:
+    world = load_pipe_world("straight")
+    scene = ArmScene(world.pipe)
+    distance = CollisionDistance(scene, cutoff=0.05)
+    qs = np.random.default_rng(89).uniform(-np.pi, np.pi, (60, 6))
+    seen = set()
+    for q in [HOME_Q, *qs]:
+        c = arm_clearance(distance, q)
+        assert c <= 0.05
+        # The ring on the table or pipe is the pose's, not the arm's: left out of the clearance.
+        arm_hits = [h for h in scene.collisions(q) if not _ring_on_environment(h[0], h[1])]
+        assert (c <= 0.0) == bool(arm_hits)
+        seen.add(bool(arm_hits))
+    assert seen == {True, False}
+    assert arm_clearance(distance, HOME_Q) > 0.02
