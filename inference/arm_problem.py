@@ -8,14 +8,12 @@ metric), then the same problem assembly (candidate features, the grid F, automat
 from __future__ import annotations
 
 import dataclasses
-import time
 
 import numpy as np
 
-from cbnirl.inference.problem import Prepared, ProblemConfig, make_problem
+from cbnirl.inference.problem import Prepared, ProblemConfig, prepare_with
 from cbnirl.sim.pipe_demo import expert_tool_demo
 from cbnirl.sim.pipe_world import PipeWorld
-from cbnirl.sim.projection import project_demo
 from cbnirl.sim.tool_roadmap import ToolRoadmapConfig, build_tool_roadmap
 
 # Tool features are in metres and radians, not ratios: the floor of the automatic zeta is
@@ -39,16 +37,7 @@ def prepare_pipe(
     cfg = config or arm_problem_config()
     if not isinstance(cfg.roadmap, ToolRoadmapConfig):
         raise TypeError("a pipe world needs ProblemConfig(roadmap=ToolRoadmapConfig(...))")
-    seconds = {}
-    t0 = time.perf_counter()
-    roadmap = build_tool_roadmap(world, cfg.roadmap, progress=progress)
-    seconds["roadmap"] = time.perf_counter() - t0
-    path = expert_tool_demo(world) if demo_path is None else np.asarray(demo_path, dtype=float)
-    t0 = time.perf_counter()
     # The demonstration touched nothing, so neither does its projection.
-    demo = project_demo(
-        roadmap, path, weight=cfg.projection_weight, source="demo", allowed=~roadmap.collision
+    return prepare_with(
+        world, cfg, build_tool_roadmap, expert_tool_demo, demo_path, progress, free_only=True
     )
-    seconds["projection"] = time.perf_counter() - t0
-    problem, bands = make_problem(world, roadmap, demo, cfg)
-    return Prepared(world, roadmap, demo, problem, cfg, seconds, bands)

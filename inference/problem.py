@@ -232,6 +232,31 @@ def make_problem(
     return problem, info
 
 
+def prepare_with(
+    world,
+    cfg: ProblemConfig,
+    build,
+    expert,
+    demo_path: np.ndarray | None,
+    progress: bool,
+    free_only: bool = False,
+) -> Prepared:
+    """Roadmap (``build(world, cfg.roadmap, progress=...)``), projection of the demonstration
+    (``expert(world)`` if none is given; onto collision-free states only with ``free_only``) and
+    the problem: the steps every kind of world shares, timed."""
+    seconds = {}
+    t0 = time.perf_counter()
+    roadmap = build(world, cfg.roadmap, progress=progress)
+    seconds["roadmap"] = time.perf_counter() - t0
+    path = expert(world) if demo_path is None else np.asarray(demo_path, dtype=float)
+    t0 = time.perf_counter()
+    allowed = ~roadmap.collision if free_only else None
+    demo = project_demo(roadmap, path, weight=cfg.projection_weight, source="demo", allowed=allowed)
+    seconds["projection"] = time.perf_counter() - t0
+    problem, bands = make_problem(world, roadmap, demo, cfg)
+    return Prepared(world, roadmap, demo, problem, cfg, seconds, bands)
+
+
 def prepare(
     world: World,
     demo_path: np.ndarray | None = None,
@@ -241,13 +266,4 @@ def prepare(
     """Build roadmap, projection and problem; the world's own expert is used if no demo is given."""
     cfg = config or ProblemConfig()
     cfg = dataclasses.replace(cfg, roadmap=resolve_config(world, cfg.roadmap))
-    seconds = {}
-    t0 = time.perf_counter()
-    roadmap = build_roadmap(world, cfg.roadmap, progress=progress)
-    seconds["roadmap"] = time.perf_counter() - t0
-    path = expert_demo(world) if demo_path is None else np.asarray(demo_path, dtype=float)
-    t0 = time.perf_counter()
-    demo = project_demo(roadmap, path, weight=cfg.projection_weight, source="demo")
-    seconds["projection"] = time.perf_counter() - t0
-    problem, bands = make_problem(world, roadmap, demo, cfg)
-    return Prepared(world, roadmap, demo, problem, cfg, seconds, bands)
+    return prepare_with(world, cfg, build_roadmap, expert_demo, demo_path, progress)
