@@ -11,19 +11,16 @@ threaded on it (the centre line through the ring) from the opening on. The repla
 from __future__ import annotations
 
 import csv
-import dataclasses
 import io
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from cbnirl.analysis.io import atomic_write_json, atomic_write_text
-from cbnirl.analysis.predictjob import run_task
-from cbnirl.analysis.provenance import provenance
+from cbnirl.analysis.predictjob import run_task, write_prediction
 from cbnirl.analysis.run import Run
 from cbnirl.inference.pipe_replay import constraint_violations, predict_pipe
-from cbnirl.inference.predict import PredictConfig, Prediction, leg_counts, legs_to_dicts
+from cbnirl.inference.predict import PredictConfig, Prediction, leg_counts
 from cbnirl.inference.task import LearnedTask
 from cbnirl.sim.clamp import CLAMP_RADIUS, CLAMP_TUBE
 from cbnirl.sim.pipe_world import PipeWorld
@@ -93,19 +90,6 @@ def poses_csv(states: np.ndarray, weight: float) -> str:
 def write_pipe_prediction(
     out: str | Path, run_dir: str | Path, world: PipeWorld, pred: Prediction, metrics, cfg
 ) -> tuple[Path, Path]:
-    """The pose CSV and, beside it, a JSON record (metrics, legs, config, provenance)."""
-    out = Path(out)
-    record_path = out.with_suffix(".json")
-    config = {"run": str(run_dir), "world": world.to_dict(), "predict": dataclasses.asdict(cfg)}
-    atomic_write_text(out, poses_csv(pred.positions, world.weight))
-    atomic_write_json(
-        record_path,
-        {
-            "metrics": metrics,
-            "legs": legs_to_dicts(pred),
-            "seconds": pred.seconds,
-            "config": config,
-            "provenance": provenance(config, cfg.seed),
-        },
-    )
-    return out, record_path
+    """The pose CSV and, beside it, the record :func:`write_prediction` writes."""
+    text = poses_csv(pred.positions, world.weight)
+    return write_prediction(out, run_dir, world, pred, metrics, cfg, csv_text=text)

@@ -77,10 +77,17 @@ def trajectory_csv(points: np.ndarray) -> str:
 
 
 def write_prediction(
-    out: str | Path, run_dir: str | Path, world: World, pred: Prediction, metrics: dict, cfg
+    out: str | Path,
+    run_dir: str | Path,
+    world,
+    pred: Prediction,
+    metrics: dict,
+    cfg,
+    csv_text: str | None = None,
 ) -> tuple[Path, Path]:
-    """Write the trajectory CSV and, beside it, a JSON record (metrics, legs, config, seed,
-    versions, commit); both atomically."""
+    """Write the trajectory CSV (``csv_text``, default :func:`trajectory_csv` of the positions)
+    and, beside it, a JSON record (metrics, legs, config, seed, versions, commit); both
+    atomically."""
     out = Path(out)
     record_path = out.with_suffix(".json")
     config = {
@@ -88,7 +95,8 @@ def write_prediction(
         "world": world.to_dict(),
         "predict": dataclasses.asdict(cfg),
     }
-    atomic_write_text(out, trajectory_csv(pred.positions))
+    text = trajectory_csv(pred.positions) if csv_text is None else csv_text
+    atomic_write_text(out, text)
     atomic_write_json(
         record_path,
         {
