@@ -183,6 +183,25 @@ def _exact_posterior(data, hyper):
     return p_part, p_obs0
 
 
+def _sampled_marginals(mcmc: MCMC, data) -> tuple[dict, dict]:
+    """The draws' frequencies of the same summaries as :func:`_exact_posterior`."""
+    s = {k: np.asarray(v) for k, v in mcmc.get_samples().items()}
+    z = s["z"]
+    q_part: dict = {}
+    for key in map(tuple, _canonical(z)):
+        q_part[key] = q_part.get(key, 0.0) + 1.0 / len(z)
+    rows = np.asarray(
+        jax.vmap(lambda th: slot_rows(th, data.table))(
+            {k: jnp.asarray(v) for k, v in s.items() if k != "z"}
+        )
+    )
+    idx = np.arange(len(z))
+    q_obs0: dict = {}
+    for key in zip(s["g"][idx, z[:, 0]], rows[idx, z[:, 0]], strict=True):
+        q_obs0[key] = q_obs0.get(key, 0.0) + 1.0 / len(z)
+    return q_part, q_obs0
+
+
 def _tv(p: dict, q: dict) -> float:
     keys = set(p) | set(q)
     return 0.5 * sum(abs(p.get(k, 0.0) - q.get(k, 0.0)) for k in keys)
@@ -203,20 +222,7 @@ def test_sampler_matches_exact_posterior(family: str) -> None:
         progress_bar=False,
     )
     mcmc.run(jax.random.PRNGKey(11), data, hyper)
-    s = {k: np.asarray(v) for k, v in mcmc.get_samples().items()}
-    z = s["z"]
-    q_part: dict = {}
-    for key in map(tuple, _canonical(z)):
-        q_part[key] = q_part.get(key, 0.0) + 1.0 / len(z)
-    rows = np.asarray(
-        jax.vmap(lambda th: slot_rows(th, data.table))(
-            {k: jnp.asarray(v) for k, v in s.items() if k != "z"}
-        )
-    )
-    idx = np.arange(len(z))
-    q_obs0: dict = {}
-    for key in zip(s["g"][idx, z[:, 0]], rows[idx, z[:, 0]], strict=True):
-        q_obs0[key] = q_obs0.get(key, 0.0) + 1.0 / len(z)
+    q_part, q_obs0 = _sampled_marginals(mcmc, data)
     # Measured: ~0.007 for the correct kernel, 0.037 when CRP counts include z_i itself.
     assert _tv(p_part, q_part) < 0.02
     assert _tv(p_obs0, q_obs0) < 0.02
@@ -274,20 +280,7 @@ def test_tempered_sampler_matches_exact_posterior(family: str) -> None:
         progress_bar=False,
     )
     mcmc.run(jax.random.PRNGKey(12), data, hyper)
-    s = {k: np.asarray(v) for k, v in mcmc.get_samples().items()}
-    z = s["z"]
-    q_part: dict = {}
-    for key in map(tuple, _canonical(z)):
-        q_part[key] = q_part.get(key, 0.0) + 1.0 / len(z)
-    rows = np.asarray(
-        jax.vmap(lambda th: slot_rows(th, data.table))(
-            {k: jnp.asarray(v) for k, v in s.items() if k != "z"}
-        )
-    )
-    idx = np.arange(len(z))
-    q_obs0: dict = {}
-    for key in zip(s["g"][idx, z[:, 0]], rows[idx, z[:, 0]], strict=True):
-        q_obs0[key] = q_obs0.get(key, 0.0) + 1.0 / len(z)
+    q_part, q_obs0 = _sampled_marginals(mcmc, data)
     assert _tv(p_part, q_part) < 0.02
     assert _tv(p_obs0, q_obs0) < 0.02
     swaps = np.asarray(mcmc.last_state.swaps)
