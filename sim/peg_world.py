@@ -1,0 +1,217 @@
+"""A screwdriver-insertion world: a pegboard, its target hole and a start pose of the tool, in
+the 5D tool-pose space (:mod:`cbnirl.sim.tool_space`; the pose's point is the screwdriver's tip,
+its axis points from the handle towards the tip).
+
+It answers what the pipe world answers (:class:`~cbnirl.sim.pipe_world.PipeWorld`: ``pipe``,
+``tangents``, ``guidance``, ``weight``, ``start``, ``goal``, ``in_collision``, ``blocked``,
+``features``, ``source``, ``kind``, ``feature_names``), so the tool roadmap, the preparation
+(:func:`~cbnirl.inference.arm_problem.prepare_pipe`) and the replay
+(:func:`~cbnirl.inference.pipe_replay.predict_pipe`) run on it unchanged. The "pipe" is the
+target hole's axis, a straight centre line from the insertion start :data:`OPENING_HEIGHT`
+above the board (the opening) through the hole's mouth to :data:`INSERT_DEPTH` inside the
+board (the goal), directed into the board; its radius is half the hole's side. The task: bring
+the tip above the hole while turning the tool onto the hole's axis, then insert it co-axially.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+
+from cbnirl.sim.pegboard import Pegboard, PegboardError, pegboard_from_dict
+from cbnirl.sim.pipe_world import TOOL_FEATURES, tangents
+from cbnirl.sim.pipes import Pipe, pipe_features
+from cbnirl.sim.tool_roadmap import ToolRoadmapConfig
+from cbnirl.sim.tool_space import ORIENTATION_WEIGHT, axis_angle, embed, interpolate, split
+
+# The insertion starts 10 cm above the top surface: the co-axial stretch must be a fair share of
+# the demonstration (at least a quarter of its feature windows, ProblemConfig.min_fraction) for
+# centre alignment and relative orientation to become candidate constraint features. Measured on
+# the expert of the training board (default start): from 5 cm above with 4 cm edges they were
+# consistent in 11% and 0% of the windows; from 10 cm above with the 2 cm edges below, in 41%
+# and 30% (4 cm edges: 33% and 17%).
+OPENING_HEIGHT = 0.10
+INSERT_DEPTH = 0.015  # metres below the top surface where it ends (the board is 2 cm thick)
+# The default start: just above the board's level and out past its edge beside the target hole,
+# the tool tilted away from the hole. The approach then rises to the opening while moving in and
+# turning, which no subgoal at the bottom of the hole explains, so the approach and the insertion
+# are told apart. From 15 cm above and 12 cm out, the approach also heads towards the bottom:
+# CBN-IRL's unconstrained partition to the bottom took it and the last 2.6 cm of the insertion,
+# and the co-axial band ended 1 cm above the hole.
+START_UP = 0.04  # metres above the top surface ...
+START_SIDE = 0.15  # ... and this far from the hole, outwards along the board's x axis
+START_TILT = 1.0  # radians between the start's axis and the hole's
+# Moves are checked for contact every EDGE_STEP (pose metric): the shaft has 6 mm to either side
+# in a hole, so the clamp's 5 mm would let a move graze a wall between checks.
+EDGE_STEP = 0.002
+# The roadmap about a hole: the tube samples are as narrow as the hole's free space (1.2 cm of
+# clearance across), else most of those inside the hole land in the board; edges are at most
+# D_MAX long (with the clamp task's 4 cm, one edge spans the whole 1.5 cm inside the hole and the
+# feature windows, sampled every half edge, hold only 6 points of the 11.5 cm insertion); the
+# other settings are the clamp task's.
+D_MAX = 0.02
+PEG_ROADMAP = ToolRoadmapConfig(d_max=D_MAX, tube_sigma=0.004, tube_angle=0.08)
+
+
+def peg_roadmap_config(**overrides: Any) -> ToolRoadmapConfig:
+    """The tool-roadmap settings of the insertion task (:data:`PEG_ROADMAP` with overrides)."""
+    return dataclasses.replace(PEG_ROADMAP, **overrides)
+
+
+def hole_line(board: Pegboard) -> np.ndarray:
+    """The target hole's centre line ``(3, 3)``: opening, mouth (top surface), bottom."""
+    top, n = board.hole_top(), board.normal
+    return np.stack([top + OPENING_HEIGHT * n, top, top - INSERT_DEPTH * n])
+
+
+def default_start(board: Pegboard, weight: float = ORIENTATION_WEIGHT) -> np.ndarray:
+    """The default start pose (above the board's level, out past its edge beside the target
+    hole, tilted away from it): ``(6,)``."""
+    n = board.normal
+    side = board.x_axis * (1.0 if board.holes[board.target][0] >= 0 else -1.0)
+    tip = board.hole_top() + START_UP * n + START_SIDE * side
+    axis = -math.cos(START_TILT) * n + math.sin(START_TILT) * side
+    return embed(tip, axis, weight)
+
+
+@dataclass(frozen=True, eq=False)
+class PegWorld:
+    """A pegboard (its ``target`` hole is the task's), the tool's start pose ``(6,)`` and the
+    orientation weight of the pose space."""
+
+    board: Pegboard
+    start: np.ndarray
+    weight: float = ORIENTATION_WEIGHT
+    name: str = "pegboard"
+    source: str = "<pegboard>"
+
+    # Tool-pose worlds are told from 2D ones by this kind (cbnirl.sim.features and
+    # cbnirl.analysis.fitjob dispatch on it): features, preparation and replay are the pipe
+    # world's. ``to_dict`` says "peg".
+    kind = "pipe"
+    feature_names = TOOL_FEATURES
+
+    @cached_property
+    def pipe(self) -> Pipe:
+        """The target hole's axis as a straight pipe of the hole's half-side."""
+        return Pipe(hole_line(self.board), 0.5 * self.board.hole_size, self.name, self.source)
+
+    @cached_property
+    def tangents(self) -> np.ndarray:
+        """Unit tangent at every centre-line point (all ``-normal``: into the board)."""
+        return tangents(self.pipe.centerline)
+
+    @property
+    def start_position(self) -> np.ndarray:
+        """The start's tip position ``s_0``."""
+        return split(self.start, self.weight)[0]
+
+    @cached_property
+    def opening(self) -> np.ndarray:
+        """The pose where the insertion starts: above the hole, on its axis ``(6,)``."""
+        return embed(self.pipe.centerline[0], self.tangents[0], self.weight)
+
+    @cached_property
+    def goal(self) -> np.ndarray:
+        """The pose at the insertion depth, on the hole's axis ``(6,)``."""
+        return embed(self.pipe.centerline[-1], self.tangents[-1], self.weight)
+
+    @cached_property
+    def guidance(self) -> np.ndarray:
+        """The guidance path ``(P, 6)``: start, then every centre-line point with the hole's
+        axis (opening, mouth, bottom)."""
+        along = embed(self.pipe.centerline, self.tangents, self.weight)
+        return np.vstack([self.start[None], along])
+
+    @cached_property
+    def scene(self):
+        """The MuJoCo shaft-board scene (built on first use)."""
+        from cbnirl.sim.peg_scene import ShaftBoardScene
+
+        return ShaftBoardScene(self.board)
+
+    def in_collision(self, states: np.ndarray) -> np.ndarray:
+        """``(n,)`` bool: does the shaft at each pose touch the board (MuJoCo contacts)?"""
+        p, u = split(np.atleast_2d(states), self.weight)
+        return self.scene.in_collision(p, u)
+
+    def blocked(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """``(n,)`` bool: does the shaft touch the board strictly between poses ``a`` and ``b``?
+
+        Checked every ``EDGE_STEP`` of the pose metric along the interpolation.
+        """
+        a, b = np.atleast_2d(a), np.atleast_2d(b)
+        if len(a) == 0:
+            return np.zeros(0, dtype=bool)
+        n = int(np.ceil(np.max(np.linalg.norm(b - a, axis=1)) / EDGE_STEP))
+        if n <= 1:
+            return np.zeros(len(a), dtype=bool)
+        mid = interpolate(a, b, n - 1, self.weight)
+        return self.in_collision(mid.reshape(-1, 6)).reshape(len(a), -1).any(axis=1)
+
+    def features(self, states: np.ndarray, collision: np.ndarray | None = None) -> np.ndarray:
+        """``(n, 5)`` features of poses: the pipe features of the hole's axis and collision.
+
+        The relative orientation is directed (the angle between the tool axis and the hole's
+        axis, in [0, pi]): unlike the symmetric ring, a screwdriver held upside down is not
+        aligned. ``collision`` (optional, ``(n,)`` bool) reuses known collision flags.
+        """
+        p, u = split(np.atleast_2d(states), self.weight)
+        geo = pipe_features(self.pipe, p, u, self.start_position)
+        geo[:, 3] = axis_angle(u, self.tangents[0])
+        hit = self.scene.in_collision(p, u) if collision is None else np.asarray(collision)
+        return np.column_stack([geo, hit.astype(float)])
+
+    def tip_depth(self, tips: np.ndarray) -> np.ndarray:
+        """How far below the target hole's mouth (the top surface) each tip is (m), ``(n,)``."""
+        return (self.board.hole_top() - np.atleast_2d(tips)) @ self.board.normal
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form, readable by :func:`peg_world_from_dict`."""
+        p, u = split(self.start, self.weight)
+        return {
+            "type": "peg",
+            "name": self.name,
+            "board": self.board.to_dict(),
+            "start": [*p.tolist(), *u.tolist()],
+            "orientation_weight": self.weight,
+        }
+
+
+def _start(value: Any, weight: float, source: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        arr = np.zeros(0)
+    if arr.shape != (6,) or not np.isfinite(arr).all() or np.linalg.norm(arr[3:]) < 1e-9:
+        raise PegboardError(
+            source, "start", f"expected [x, y, z, ux, uy, uz] with a non-zero axis, got {value!r}"
+        )
+    return embed(arr[:3], arr[3:], weight)
+
+
+def peg_world(
+    board: Pegboard, start: np.ndarray | None = None, weight: float = ORIENTATION_WEIGHT
+) -> PegWorld:
+    """The insertion world of ``board``; ``start`` ``[x, y, z, ux, uy, uz]`` (tip, axis) or the
+    default (:func:`default_start`)."""
+    ok = not isinstance(weight, bool) and isinstance(weight, int | float)
+    if not (ok and math.isfinite(weight) and weight > 0):
+        raise PegboardError(
+            board.source, "orientation_weight", f"expected a finite number > 0, got {weight!r}"
+        )
+    s = default_start(board, weight) if start is None else _start(start, weight, board.source)
+    return PegWorld(board, s, float(weight), board.name, board.source)
+
+
+def peg_world_from_dict(data: dict[str, Any], source: str = "<dict>") -> PegWorld:
+    """Read :meth:`PegWorld.to_dict` back."""
+    if not isinstance(data, dict) or data.get("type") != "peg" or "board" not in data:
+        raise PegboardError(source, "type", "expected a peg world {'type': 'peg', 'board': ...}")
+    board = pegboard_from_dict(data["board"], source)
+    return peg_world(board, data.get("start"), data.get("orientation_weight", ORIENTATION_WEIGHT))
