@@ -5,6 +5,14 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the CLI imports this module at start-up: the heavy ones only when used
+    import numpy as np
+
+    from cbnirl.analysis.run import Run
+    from cbnirl.inference.fit import FitConfig
+    from cbnirl.sim.pipe_world import PipeWorld
 
 PIPE_HELP = "built-in pipe (straight, bend90, bend180, multibend) or a pipe JSON file"
 ARM_METHOD = "cbnirl-subsets"
@@ -36,7 +44,7 @@ class ArmUsageError(Exception):
 
 
 def add_arm_parser(sub: argparse._SubParsersAction) -> None:
-    """Register ``arm pipe make``, ``arm show`` and ``arm fit``."""
+    """Register ``arm pipe make``, ``arm show``, ``arm fit`` and ``arm plan``."""
     from cbnirl.models.variants import REGISTRY
 
     arm = sub.add_parser("arm", help="the UR5e clamp-passing world: pipes, rendering, fitting")
@@ -76,6 +84,47 @@ def add_arm_parser(sub: argparse._SubParsersAction) -> None:
     fit.add_argument("--out", type=Path, required=True, help="run directory to create")
     fit.add_argument("--force", action="store_true", help="replace an existing run directory")
     fit.add_argument("--no-progress", action="store_true", help="hide progress bars")
+    _add_plan_parser(asub)
+
+
+PLAN_METHODS = ("learned", "human", "maxent", "dijkstra")  # arm_plan_job.METHODS, kept light
+
+
+def _add_plan_parser(asub: argparse._SubParsersAction) -> None:
+    plan = asub.add_parser(
+        "plan",
+        help="trajectory optimisation from sampled initial poses (paper Table 1); the last line "
+        "of output is a JSON summary",
+    )
+    plan.add_argument(
+        "run_dir",
+        type=Path,
+        nargs="?",
+        help="run directory of `arm fit` (learned: its task; maxent: fit the reward on it)",
+    )
+    plan.add_argument("--pipe", required=True, help=PIPE_HELP)
+    plan.add_argument("--initial-poses", type=int, default=100, help="N poses drawn (100)")
+    plan.add_argument("--seed", type=int, default=0, help="seed of the poses (0)")
+    plan.add_argument(
+        "--method",
+        default="learned",
+        help="learned (TO + the run's task: CBN-IRL or BN-IRL), human, maxent or dijkstra "
+        "(learned)",
+    )
+    plan.add_argument(
+        "--poses", help="comma-separated indices of the N poses to plan (default: all)"
+    )
+    plan.add_argument(
+        "--n-states", type=int, help="roadmap states of replays and Dijkstra (default: the run's)"
+    )
+    plan.add_argument(
+        "--reward",
+        type=Path,
+        help="maxent: a reward JSON (a maxent results file) instead of fitting on RUN_DIR",
+    )
+    plan.add_argument("--out", type=Path, required=True, help="results JSON to write")
+    plan.add_argument("--force", action="store_true", help="overwrite an existing file")
+    plan.add_argument("--no-progress", action="store_true", help="hide progress bars")
 
 
 def _check_out(path: Path, force: bool) -> None:
@@ -128,36 +177,102 @@ def _cmd_show(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_fit(args: argparse.Namespace) -> int:
-    from cbnirl.analysis.fitjob import fit_world
-    from cbnirl.analysis.report import print_summary, write_report
-    from cbnirl.analysis.run import save_run
-    from cbnirl.inference.arm_problem import arm_problem_config
-    from cbnirl.inference.fit import FitConfig
-    from cbnirl.sim.pipe_world import load_pipe_world
-    from cbnirl.sim.tool_roadmap import ToolRoadmapConfig
+def arm_fit_config(
+    method: str = ARM_METHOD,
+    eta: float = 0.001,
+    alpha: float = 100.0,
+    truncation: int = 10,
+    chains: int = 4,
+    warmup: int = 500,
+    samples: int = 3000,
+    seed: int = 0,
+    tempering: str = ARM_TEMPERING,
+) -> FitConfig:
+    """The :class:`~cbnirl.inference.fit.FitConfig` of ``arm fit`` (the arm's defaults, tempering
+    included), validated.
 
-    _check_out(args.out, args.force)
+    Parameters
+    ----------
+    method, eta, alpha, truncation, chains, warmup, samples, seed
+        As the ``arm fit`` options of the same names.
+    tempering : str
+        ``"1,0.5,0.25,0.1"`` or ``"none"`` (see :func:`parse_tempering`).
+
+    Raises
+    ------
+    ArmUsageError
+        If ``tempering`` is not a list of numbers.
+    ModelInputError
+        If a field is out of range (``FitConfig.validate``).
+    """
+    from cbnirl.inference.fit import FitConfig
+
     fit_cfg = FitConfig(
-        method=args.method,
-        alpha=args.alpha,
-        eta=args.eta,
-        num_slots=args.truncation,
-        chains=args.chains,
-        warmup=args.warmup,
-        samples=args.samples,
-        seed=args.seed,
-        tempering=parse_tempering(args.tempering),
+        method=method,
+        alpha=alpha,
+        eta=eta,
+        num_slots=truncation,
+        chains=chains,
+        warmup=warmup,
+        samples=samples,
+        seed=seed,
+        tempering=parse_tempering(tempering),
     )
     fit_cfg.validate()
-    if args.n_states < 100:
-        raise ArmUsageError(f"--n-states {args.n_states}: expected at least 100")
+    return fit_cfg
+
+
+def check_n_states(n_states: int) -> None:
+    """Raise :class:`ArmUsageError` for a roadmap too small to fit on."""
+    if n_states < 100:
+        raise ArmUsageError(f"--n-states {n_states}: expected at least 100")
+
+
+def fit_arm(
+    world: PipeWorld,
+    demo: np.ndarray | None,
+    fit_cfg: FitConfig,
+    n_states: int = 5000,
+    progress: bool = True,
+) -> Run:
+    """Fit on a pipe world as ``arm fit`` does: a tool-pose roadmap of ``n_states`` seeded by the
+    fit's seed, the demonstration (None: the expert's) projected on it, then the sampler.
+
+    Returns
+    -------
+    Run
+        The fitted run (not yet saved; see :func:`cbnirl.analysis.run.save_run`).
+
+    Raises
+    ------
+    ArmUsageError
+        If ``n_states`` is below 100.
+    """
+    from cbnirl.analysis.fitjob import fit_world
+    from cbnirl.inference.arm_problem import arm_problem_config
+    from cbnirl.sim.tool_roadmap import ToolRoadmapConfig
+
+    check_n_states(n_states)
+    problem_cfg = arm_problem_config(
+        roadmap=ToolRoadmapConfig(n_states=n_states, seed=fit_cfg.seed)
+    )
+    return fit_world(world, demo, problem_cfg, fit_cfg, progress=progress)
+
+
+def _cmd_fit(args: argparse.Namespace) -> int:
+    from cbnirl.analysis.report import print_summary, write_report
+    from cbnirl.analysis.run import save_run
+    from cbnirl.sim.pipe_world import load_pipe_world
+
+    _check_out(args.out, args.force)
+    fit_cfg = arm_fit_config(
+        args.method, args.eta, args.alpha, args.truncation, args.chains, args.warmup,
+        args.samples, args.seed, args.tempering,
+    )  # fmt: skip
+    check_n_states(args.n_states)  # before the pipe and demonstration are read
     world = load_pipe_world(args.pipe)
     demo = None if args.demo is None else _demo(args, world)
-    problem_cfg = arm_problem_config(
-        roadmap=ToolRoadmapConfig(n_states=args.n_states, seed=args.seed)
-    )
-    run = fit_world(world, demo, problem_cfg, fit_cfg, progress=not args.no_progress)
+    run = fit_arm(world, demo, fit_cfg, args.n_states, progress=not args.no_progress)
     out = save_run(run, args.out, force=args.force, report=write_report)
     print_summary(run, json.loads((out / "metrics.json").read_text()))
     print(f"run:    {out}")
@@ -165,7 +280,96 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     return 0
 
 
-ARM_COMMANDS = {"show": _cmd_show, "fit": _cmd_fit}
+def _pose_indices(text: str | None, n: int) -> list[int] | None:
+    if text is None:
+        return None
+    try:
+        indices = [int(v) for v in text.split(",")]
+    except ValueError:
+        raise ArmUsageError(f"--poses {text!r}: expected comma-separated integers") from None
+    if bad := [i for i in indices if not 0 <= i < n]:
+        raise ArmUsageError(f"--poses: {bad} outside the {n} initial poses (0 to {n - 1})")
+    return indices
+
+
+def _check_reward(path: Path) -> None:
+    from cbnirl.analysis.arm_plan_job import load_reward
+
+    if not path.is_file():
+        raise ArmUsageError(f"--reward {path}: no such file")
+    try:
+        load_reward(path)
+    except (ValueError, KeyError, TypeError, AttributeError) as exc:  # JSON errors included
+        raise ArmUsageError(f"--reward {path}: not a MaxEnt tool reward ({exc})") from None
+
+
+def _plan_inputs(args: argparse.Namespace) -> None:
+    """Everything about ``arm plan``'s input that can be checked before planning."""
+    from cbnirl.analysis.run import load_run
+    from cbnirl.sim.pipe_world import load_pipe_world
+
+    if args.method not in PLAN_METHODS:
+        raise ArmUsageError(f"--method {args.method!r}: expected one of {', '.join(PLAN_METHODS)}")
+    if args.initial_poses < 1:
+        raise ArmUsageError(f"--initial-poses {args.initial_poses}: expected at least 1")
+    if args.n_states is not None:
+        check_n_states(args.n_states)
+    if args.out.suffix.lower() != ".json":
+        raise ArmUsageError(f"--out {args.out}: expected a .json file")
+    _check_out(args.out, args.force)
+    _pose_indices(args.poses, args.initial_poses)
+    load_pipe_world(args.pipe)  # names the pipe file and field if it is bad
+    if args.method == "learned" and args.run_dir is None:
+        raise ArmUsageError("--method learned: give the RUN_DIR of `cbnirl arm fit`")
+    if args.method == "maxent" and args.run_dir is None and args.reward is None:
+        raise ArmUsageError("--method maxent: give a RUN_DIR to fit the reward on, or --reward")
+    if args.reward is not None:
+        if args.method != "maxent":
+            raise ArmUsageError(f"--reward {args.reward}: only for --method maxent")
+        _check_reward(args.reward)
+    if args.run_dir is not None:
+        run, _ = load_run(args.run_dir)
+        if run.world.kind != "pipe":
+            raise ArmUsageError(
+                f"{args.run_dir}: fitted on a 2D world, not an arm run (`cbnirl arm fit`)"
+            )
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    from cbnirl.analysis.arm_plan_job import plan_initial_poses
+    from cbnirl.analysis.io import atomic_write_json
+    from cbnirl.analysis.provenance import provenance
+
+    _plan_inputs(args)
+    config = {
+        "run_dir": None if args.run_dir is None else str(args.run_dir),
+        "pipe": args.pipe,
+        "n_poses": args.initial_poses,
+        "seed": args.seed,
+        "method": args.method,
+        "pose_indices": _pose_indices(args.poses, args.initial_poses),
+        "n_states": args.n_states,
+        "reward_file": None if args.reward is None else str(args.reward),
+    }
+    result = plan_initial_poses(**config, progress=not args.no_progress)
+    atomic_write_json(
+        args.out, {**result, "config": config, "provenance": provenance(config, args.seed)}
+    )
+    s = result["summary"]
+    for kind, count in s["failures"].items():
+        print(f"  {count} x {kind}")
+    print(
+        f"{result['label']} on {result['pipe']}: {s['successes']}/{s['n']} initial poses, "
+        f"median {s['median_seconds']:.2f} s a pose"
+    )
+    print(f"results: {args.out}")
+    line = {"method": args.method, "label": result["label"], "pipe": result["pipe"]}
+    keep = ("successes", "n", "errors", "median_seconds", "median_leg_sqp_seconds")
+    print(json.dumps({**line, **{k: s[k] for k in keep}, "out": str(args.out)}))
+    return 0
+
+
+ARM_COMMANDS = {"show": _cmd_show, "fit": _cmd_fit, "plan": _cmd_plan}
 
 
 def cmd_arm(args: argparse.Namespace) -> int:

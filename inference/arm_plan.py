@@ -28,12 +28,12 @@ from cbnirl.inference.predict import PredictConfig, Prediction, band_mask
 from cbnirl.inference.task import LearnedPartition, LearnedTask
 from cbnirl.sim.arm_scene import ArmScene
 from cbnirl.sim.clamp import CLAMP_RADIUS, CLAMP_TUBE
-from cbnirl.sim.ik import home_posture, tool_forward, track_poses
+from cbnirl.sim.ik import home_posture, solve_ik, tool_forward, track_poses
 from cbnirl.sim.kinematics import ArmKinematics
 from cbnirl.sim.pipe_world import TOOL_FEATURES, PipeWorld
 from cbnirl.sim.pipes import pipe_features
 from cbnirl.sim.sqp import FeatureConstraint, LegProblem, SQPConfig, SQPResult, plan_leg
-from cbnirl.sim.tool_space import split
+from cbnirl.sim.tool_space import interpolate, split
 
 INITS = ("replay", "line")
 
@@ -51,6 +51,14 @@ class PlanConfig:
         margin contradicts the band (measured: the band legs then fail on the margin alone).
     init : ``"replay"`` or ``"line"`` (module docstring).
     far_end_tolerance : (m, rad): how close to the far end's pose the last waypoint must be.
+    subgoal_tolerance : (m, about rad): how close to a learned subgoal's pose a leg that is not
+        the last must end (``LegProblem.goal_tolerance``). A subgoal is a roadmap state (5000
+        states, neighbours up to 4 cm apart), so its pose is known only to about a centimetre;
+        held exactly, a subgoal the replay put 2 mm from the pipe contradicts the margin
+        (measured: most bend180 failures were such last legs).
+    retry : a leg that fails from one initial guess (``init``) is planned again from the other.
+    max_band_states : banded legs longer than this many replay states are planned in pieces
+        (:func:`split_leg`; 0: never).
     sqp : the SQP settings.
     """
 
@@ -60,6 +68,9 @@ class PlanConfig:
     margin: float = 0.004
     init: str = "replay"
     far_end_tolerance: tuple[float, float] = (0.01, 0.1)
+    subgoal_tolerance: tuple[float, float] = (0.01, 0.1)
+    retry: bool = True
+    max_band_states: int = 20
     sqp: SQPConfig = field(default_factory=SQPConfig)
 
     def validate(self) -> None:
@@ -116,8 +127,9 @@ def _partition(task: LearnedTask, j: int, finish: bool) -> LearnedPartition:
     return task.finish if finish else task.partitions[j]
 
 
-def leg_specs(task: LearnedTask, pred: Prediction) -> list[LegSpec]:
-    """The SQP legs of a replay: one per replayed leg, two where it enters its band late."""
+def leg_specs(task: LearnedTask, pred: Prediction, max_states: int = 0) -> list[LegSpec]:
+    """The SQP legs of a replay: one per replayed leg, two where it enters its band late, and
+    banded legs longer than ``max_states`` replay states split (:func:`split_leg`; 0: never)."""
     states = pred.roadmap.states[pred.visited]
     feats = pred.roadmap.features[pred.visited]
     owner = leg_of_step(pred)
@@ -138,8 +150,29 @@ def leg_specs(task: LearnedTask, pred: Prediction) -> list[LegSpec]:
                 cut = int(inside[0]) + 1
                 specs.append(LegSpec("entry", path[cut], (), path[: cut + 1]))
                 path = path[cut:]
-        specs.append(LegSpec("band" if cons else "goal", path[-1], cons, path))
+        spec = LegSpec("band" if cons else "goal", path[-1], cons, path)
+        specs.extend(split_leg(spec, max_states))
     return specs
+
+
+def split_leg(spec: LegSpec, max_states: int) -> list[LegSpec]:
+    """A banded leg whose replay has more than ``max_states`` states, cut into equal pieces
+    that end on replay states (inside the band), each held to the same band.
+
+    One SQP leg along a whole bent pipe from a straight-line or resampled guess has to bend
+    every waypoint at once, and stalls on its feature rows (measured on multibend: penalty
+    limit at 0.4 rad off the band, 18 s); pieces of a few centimetres converge in a few
+    iterations each.
+    """
+    n = len(spec.path)
+    if spec.kind != "band" or max_states < 2 or n <= max_states:
+        return [spec]
+    pieces = int(np.ceil((n - 1) / (max_states - 1)))
+    cuts = np.linspace(0, n - 1, pieces + 1).round().astype(int)
+    return [
+        LegSpec("band", spec.path[b], spec.constraints, spec.path[a : b + 1])
+        for a, b in zip(cuts[:-1], cuts[1:], strict=True)
+    ]
 
 
 def _resample(q: np.ndarray, n: int) -> np.ndarray:
@@ -159,30 +192,83 @@ def waypoints(spec: LegSpec, cfg: PlanConfig) -> int:
     return int(np.clip(len(spec.path), cfg.min_waypoints, cfg.max_waypoints))
 
 
-def _initial(kin, world: PipeWorld, spec: LegSpec, q_start, cfg: PlanConfig):
-    if cfg.init == "line":
-        return None
-    p, u = split(spec.path, world.weight)
+TRACK_STEP = 0.01  # m (pose metric) between poses when a replay path is tracked densely
+
+
+def _track(kin, world: PipeWorld, path: np.ndarray, q_start) -> tuple[np.ndarray, np.ndarray]:
+    """IK along a replay path (one solution per state, from the previous one); where it loses
+    the path, again along the path interpolated every ``TRACK_STEP``: roadmap moves of up to
+    4 cm and 0.4 rad are long steps for damped least squares near a wrist limit (measured: 5
+    of 20 poses of a straight-pipe band lost, none densely)."""
+    p, u = split(path, world.weight)
     q, ok = track_poses(kin, p, u, q_start, posture=home_posture(kin, u))
-    if not ok.all():
+    if ok.all() or len(path) < 2:
+        return q, ok
+    n = np.ceil(np.linalg.norm(np.diff(path, axis=0), axis=1) / TRACK_STEP).astype(int) - 1
+    n = np.maximum(n, 0)
+    dense, keep = [path[:1]], [0]
+    for a, b, m in zip(path[:-1], path[1:], n, strict=True):
+        if m:
+            dense.append(interpolate(a[None], b[None], int(m), world.weight)[0])
+        dense.append(b[None])
+        keep.append(keep[-1] + int(m) + 1)
+    p, u = split(np.vstack(dense), world.weight)
+    q_dense, ok_dense = track_poses(kin, p, u, q_start, posture=home_posture(kin, u))
+    return q_dense[keep], ok_dense[keep]
+
+
+def _posture_line(kin, world: PipeWorld, spec: LegSpec, q_start, cfg: PlanConfig):
+    """The straight joint line to the goal's IK solution nearest the home posture (elbow up,
+    tool down), or None where IK misses it. For free legs: the replay, tracked from where the
+    arm is, keeps the arm on its branch, and an entry leg may end with the elbow at its limit,
+    from where the band's legs cannot follow the pipe (measured: 2 of 3 failures on bend180,
+    seed 2, began so)."""
+    p, u = split(spec.goal, world.weight)
+    home = home_posture(kin, u[None])
+    res = solve_ik(kin, p, u, home[0], restarts=0, posture=home[0])
+    if not res.success[0]:
+        return None
+    return np.linspace(q_start, res.q[0], waypoints(spec, cfg))
+
+
+def _initial(kin, world: PipeWorld, spec: LegSpec, q_start, cfg: PlanConfig, init: str, approach):
+    if init == "line":
+        return None
+    if approach:  # a free leg before any band: end it on the home branch
+        guess = _posture_line(kin, world, spec, q_start, cfg)
+        if guess is not None:
+            return guess
+    q, ok = _track(kin, world, spec.path, q_start)
+    ok[0] = True  # the leg's first pose is where the arm is
+    q[0] = q_start
+    if ok.mean() < 0.5:
         return None  # IK lost the path: let the planner start from its straight line
-    q = np.vstack([q_start[None], q[1:]])
+    # A pose IK missed (a wrist limit round a tight bend, say) is filled in from its tracked
+    # neighbours: a guess the SQP repairs beats the straight line (measured: such legs failed
+    # on the band from the line, and converged from the filled-in replay).
+    idx = np.arange(len(q))
+    q = np.column_stack([np.interp(idx, idx[ok], q[ok, j]) for j in range(6)])
     return _resample(q, waypoints(spec, cfg))
 
 
-def plan_specs(
-    specs: list[LegSpec],
-    world: PipeWorld,
-    q0: np.ndarray,
-    cfg: PlanConfig,
-    scene: ArmScene,
-    kin: ArmKinematics,
-) -> TaskPlan:
-    """Plan legs one after another from ``q0``; stop at the first that fails."""
-    t0 = time.perf_counter()
-    q_now, qs, legs, reason = np.asarray(q0, float), [np.asarray(q0, float)[None]], [], ""
-    for spec in specs:
-        p, u = split(spec.goal, world.weight)
+def _same_guess(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+    return (a is None and b is None) or (a is not None and b is not None and np.array_equal(a, b))
+
+
+def _plan_spec(
+    spec: LegSpec, world, q_now, cfg: PlanConfig, scene, kin, last: bool, approach: bool
+):
+    """One leg from ``q_now``: from ``cfg.init``'s guess, then (``cfg.retry``) the other's. An
+    ``approach`` leg (free, before any band) starts from :func:`_posture_line` instead of the
+    replay."""
+    p, u = split(spec.goal, world.weight)
+    inits = (cfg.init, *(i for i in INITS if i != cfg.init and cfg.retry))
+    result, tried = None, []
+    for init in inits:
+        initial = _initial(kin, world, spec, q_now, cfg, init, approach)
+        if any(_same_guess(initial, t) for t in tried):
+            continue  # the same guess again (the replay fell back to the line)
+        tried.append(initial)
         problem = LegProblem(
             scene=scene,
             kin=kin,
@@ -194,9 +280,46 @@ def plan_specs(
             start=world.start_position,
             n_waypoints=waypoints(spec, cfg),
             margin=cfg.margin,
-            initial=_initial(kin, world, spec, q_now, cfg),
+            initial=initial,
+            goal_tolerance=(0.0, 0.0) if last else cfg.subgoal_tolerance,
         )
         result = plan_leg(problem, cfg.sqp)
+        if result.success or result.reason.startswith("infeasible"):
+            break
+    return result
+
+
+def plan_specs(
+    specs: list[LegSpec],
+    world: PipeWorld,
+    q0: np.ndarray,
+    cfg: PlanConfig,
+    scene: ArmScene,
+    kin: ArmKinematics,
+) -> TaskPlan:
+    """Plan legs one after another from ``q0``; stop at the first that fails. If one fails and
+    ``cfg.retry``, plan them all again with the free legs before the first band started on the
+    home branch (:func:`_posture_line`): the arm configuration they end in decides whether the
+    band's legs can follow the pipe, and neither start wins everywhere (measured, 16 poses each:
+    the home branch rescued 1 of 3 bend180 failures at seed 2 and caused 2 on bend90 at seed 3).
+    """
+    t0 = time.perf_counter()
+    plan = _plan_chain(specs, world, q0, cfg, scene, kin, False)
+    has_approach = len(specs) > 1 and not specs[0].constraints
+    if not plan.success and cfg.retry and cfg.init == "replay" and has_approach:
+        again = _plan_chain(specs, world, q0, cfg, scene, kin, True)
+        if again.success:
+            plan = again
+    return plan._replace(seconds=time.perf_counter() - t0)
+
+
+def _plan_chain(specs, world, q0, cfg: PlanConfig, scene, kin, home_branch: bool) -> TaskPlan:
+    t0 = time.perf_counter()
+    q_now, qs, legs, reason = np.asarray(q0, float), [np.asarray(q0, float)[None]], [], ""
+    for i, spec in enumerate(specs):
+        last = i == len(specs) - 1
+        approach = home_branch and not last and not any(s.constraints for s in specs[: i + 1])
+        result = _plan_spec(spec, world, q_now, cfg, scene, kin, last, approach)
         legs.append(PlannedLeg(spec.kind, spec.goal, spec.constraints, result))
         if not result.success:
             reason = (
@@ -274,7 +397,8 @@ def plan_task(
     if not pred.reached_goal:
         plan = TaskPlan(np.asarray(q0)[None], (), False, False, "the replay did not reach", 0.0)
         return plan, pred
-    return plan_specs(leg_specs(task, pred), world, q0, cfg, scene, kin), pred
+    specs = leg_specs(task, pred, cfg.max_band_states)
+    return plan_specs(specs, world, q0, cfg, scene, kin), pred
 
 
 def plan_far_end(
@@ -291,5 +415,6 @@ def plan_far_end(
     scene = scene or ArmScene(world.pipe)
     kin = kin or ArmKinematics()
     spec = LegSpec("goal", world.goal, (), np.vstack([world.start, world.goal]))
-    line = replace(cfg, init="line")
+    # One guess, TrajOpt's straight line: the hand-written baseline has no replay to start from.
+    line = replace(cfg, init="line", retry=False)
     return plan_specs([spec], world, q0, line, scene, kin)

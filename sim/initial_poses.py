@@ -4,7 +4,8 @@ sampled 100 initial poses"), each with an arm configuration that reaches it.
 A pose is drawn uniformly: the clamp centre in a box about the pipe's opening (``half_width``
 on every side, clipped above the table), the ring axis uniformly on the hemisphere that faces
 along the pipe's first direction (a ring entering the pipe backwards is the same ring, but
-the arm would have to turn it over). It is kept when the clamp touches nothing, inverse
+the arm would have to turn it over). It is kept when the clamp touches nothing and is not
+already round the pipe (:func:`encircles`), inverse
 kinematics reaches it from the home posture or a random start, and the arm there touches
 nothing either (pipe, table, itself).
 
@@ -31,6 +32,7 @@ from typing import NamedTuple
 import numpy as np
 
 from cbnirl.sim.arm_scene import ArmScene
+from cbnirl.sim.clamp import CLAMP_RADIUS
 from cbnirl.sim.collision_distance import CollisionDistance
 from cbnirl.sim.ik import home_posture, posture_distance, random_configurations, solve_ik
 from cbnirl.sim.kinematics import ArmKinematics
@@ -59,6 +61,24 @@ def _candidates(world: PipeWorld, n: int, half_width: float, rng: np.random.Gene
     u = unit(rng.normal(size=(n, 3)))
     u = np.where((u @ t0)[:, None] < 0, -u, u)  # the hemisphere facing along the pipe
     return p, u
+
+
+def encircles(line: np.ndarray, p: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """``(n,)`` bool: does the centre line ``line (P, 3)`` pass through the disc of the ring at
+    pose ``(p, u) (n, 3)`` (inside its radius), i.e. is the clamp already round the pipe?
+
+    Such a start is not a start of the task (bring the clamp onto the pipe): the ring is round
+    the pipe, tilted, and can only leave along it. Measured: 3-6 of 30 random poses per built-in
+    pipe were such, and their free roadmap states were pockets of a few dozen.
+    """
+    a, b = line[:-1], line[1:]  # (S, 3)
+    da = np.einsum("nj,sj->ns", u, a) - np.einsum("nj,nj->n", u, p)[:, None]
+    db = np.einsum("nj,sj->ns", u, b) - np.einsum("nj,nj->n", u, p)[:, None]
+    cross = (da * db <= 0) & (da != db)
+    t = np.where(cross, da / np.where(da != db, da - db, 1.0), 0.0)
+    x = a[None] + t[..., None] * (b - a)[None]  # (n, S, 3) where each segment meets the plane
+    inside = np.linalg.norm(x - p[:, None], axis=2) < CLAMP_RADIUS
+    return (cross & inside).any(axis=1)
 
 
 def _ring_geoms(model) -> np.ndarray:
@@ -157,7 +177,7 @@ def sample_initial_poses(
         batch = max(2 * (n - len(states)), 8)
         p, u = _candidates(world, batch, half_width, rng)
         drawn += batch
-        free = ~world.scene.in_collision(p, u)
+        free = ~world.scene.in_collision(p, u) & ~encircles(world.pipe.centerline, p, u)
         if not free.any():
             continue
         p, u = p[free], u[free]

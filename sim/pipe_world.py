@@ -34,6 +34,16 @@ START_TILT = 1.2  # ... with the axis tilted this much (radians) from the pipe d
 # rounded cap, 3 cm deep, an aligned ring cannot either).
 WAYPOINT_BACK = 0.10
 EDGE_STEP = 0.005  # metres between collision checks along a move
+# A random start near the pipe may have the straight way to the approach waypoint sweep the
+# clamp (ring and handle) through the pipe; its guidance then backs off first: along the first
+# of these directions (away from the nearest centre-line point, that and up, up, along the axis
+# or against it), by the first of these distances (m), that clears the moves, turning in line with
+# the pipe there if the turn on the way is what is blocked. Without it the roadmap's samples
+# about the guidance collide, and the start is left in a pocket of a few dozen free states
+# (measured: 3-6 of 30 random initial poses per built-in pipe).
+RETREAT_DISTANCES = (0.05, 0.1, 0.15)
+MIN_SIDE = 0.02  # m: a start closer than this to the pipe's axis line approaches on the +z side
+MIN_APPROACH_HEIGHT = 0.1  # m above the table top: the ring (6.6 cm outer radius) stays clear
 
 
 def tangents(line: np.ndarray) -> np.ndarray:
@@ -93,18 +103,51 @@ class PipeWorld:
 
     @cached_property
     def approach(self) -> np.ndarray:
-        """The approach waypoint: in front of the opening, off to the side, aligned ``(6,)``."""
+        """The approach waypoint ``(6,)``: in front of the opening, aligned, off to the side the
+        start is on (for the default start, the side towards +z), at least
+        ``MIN_APPROACH_HEIGHT`` up. A start below the pipe approaches from below: from there the
+        way to a waypoint above the pipe goes through the pipe's end."""
         c0, t0 = self.pipe.centerline[0], self.tangents[0]
-        position = c0 - WAYPOINT_BACK * t0 + START_SIDE * side_direction(t0)
+        side = self.start_position - c0
+        side = side - np.dot(side, t0) * t0
+        side = unit(side) if np.linalg.norm(side) > MIN_SIDE else side_direction(t0)
+        position = c0 - WAYPOINT_BACK * t0 + START_SIDE * side
+        position[2] = max(position[2], MIN_APPROACH_HEIGHT)
         return embed(position, t0, self.weight)
 
     @cached_property
+    def retreat(self) -> np.ndarray:
+        """The poses ``(r, 6)`` the guidance backs off through from the start (module
+        constants); none (``r = 0``) where the straight move to the approach waypoint is clear."""
+        start, approach = self.start[None], self.approach[None]
+        if not self.blocked(start, approach)[0]:
+            return np.zeros((0, 6))
+        p, u = split(self.start, self.weight)
+        for mid in self._retreat_candidates(p, u):
+            for way in (mid[None], np.vstack([mid, embed(mid[:3], self.tangents[0], self.weight)])):
+                chain = np.vstack([start, way, approach])
+                if (
+                    not self.in_collision(way).any()
+                    and not self.blocked(chain[:-1], chain[1:]).any()
+                ):
+                    return way
+        return np.zeros((0, 6))
+
+    def _retreat_candidates(self, p: np.ndarray, u: np.ndarray) -> list[np.ndarray]:
+        line = self.pipe.centerline
+        away = p - line[np.argmin(np.linalg.norm(line - p, axis=1))]
+        away = unit(away) if np.linalg.norm(away) > 1e-9 else side_direction(self.tangents[0])
+        up = np.array([0.0, 0.0, 1.0])
+        dirs = [away, unit(away + up), up, u, -u]
+        return [embed(p + d * v, u, self.weight) for v in dirs for d in RETREAT_DISTANCES]
+
+    @cached_property
     def guidance(self) -> np.ndarray:
-        """The guidance path ``(P, 6)``: start, approach waypoint, then every centre-line point
-        with its tangent (the paper interpolates start, points on the pipe's edges and
-        inflections, and the goal)."""
+        """The guidance path ``(P, 6)``: start, the retreat poses if any, approach
+        waypoint, then every centre-line point with its tangent (the paper interpolates start,
+        points on the pipe's edges and inflections, and the goal)."""
         along = embed(self.pipe.centerline, self.tangents, self.weight)
-        return np.vstack([self.start[None], self.approach[None], along])
+        return np.vstack([self.start[None], self.retreat, self.approach[None], along])
 
     @cached_property
     def scene(self):

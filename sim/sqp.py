@@ -13,6 +13,10 @@ A joint-space trajectory ``q_1 .. q_L`` of the UR5e, ``q_1`` fixed at the start,
   waypoints by the dense check;
 * joint limits.
 
+A problem may add a cost linear in pipe features, ``sum_t c . f(q_t)``
+(:class:`FeatureCost`, ``LegProblem.feature_cost``; a learned reward's negative): it enters each
+QP by its gradient (see :mod:`cbnirl.sim.sqp_qp`) and both merits by its value.
+
 TrajOpt's scheme (Schulman et al. 2014), with its defaults: linearise the constraints (features
 through pytorch-kinematics by autograd, :mod:`cbnirl.sim.tool_features_torch`; distances through
 MuJoCo, :mod:`cbnirl.sim.collision_distance`), solve one QP in a box trust region, accept the
@@ -61,6 +65,7 @@ from cbnirl.sim.sqp_problem import (
     JOINT_LOWER,
     JOINT_UPPER,
     FeatureConstraint,
+    FeatureCost,
     LegProblem,
     QPSize,
     SQPConfig,
@@ -85,9 +90,10 @@ from cbnirl.sim.sqp_rows import (
     axis_basis,
     evaluate_rows,
     feature_rows,
+    goal_tolerances,
 )
 
-__all__ = ["FeatureConstraint", "LegProblem", "SQPConfig", "SQPResult", "plan_leg"]
+__all__ = ["FeatureConstraint", "FeatureCost", "LegProblem", "SQPConfig", "SQPResult", "plan_leg"]
 
 _DEFAULT_CONFIG = SQPConfig()  # the default settings (frozen, so one instance is shared)
 
@@ -116,17 +122,22 @@ def _satisfied(v: Violations, cfg: SQPConfig) -> bool:
     )
 
 
-def goal_correction(rows: Rows, trial_rows: Rows) -> np.ndarray:
+def goal_correction(rows: Rows, trial_rows: Rows, tol: np.ndarray | None = None) -> np.ndarray:
     """A second-order correction ``(6,)`` of the last waypoint after a step: the least-norm
     ``d`` with ``h(trial) + J_h d = 0`` for the 5 goal equalities ``h``, ``J_h`` the Jacobian of
-    the linearisation (Nocedal & Wright, Sec. 18.3).
+    the linearisation (Nocedal & Wright, Sec. 18.3); with a goal tolerance ``tol (5,)``, the
+    ``d`` that brings each ``h_i`` back to its tolerance.
 
     The goal is the one strongly curved equality: a step along its manifold leaves a residual
     of second order that the l1 merit, weighted by mu, rejects (the Maratos effect), and the
     trust region then crawls. Rows 0..4 are ``h`` (see :func:`cbnirl.sim.sqp_rows._goal_block`).
     """
+    tol = np.zeros(5) if tol is None else tol
     jac = rows.jacobian[:5, -6:]
-    return -np.linalg.lstsq(jac, trial_rows.value[:5], rcond=1e-10)[0]
+    # Rows 0..4 hold h - tol: only the part of h outside its tolerance is corrected.
+    h = trial_rows.value[:5] + tol
+    residual = h - np.clip(h, -tol, tol)
+    return -np.linalg.lstsq(jac, residual, rcond=1e-10)[0]
 
 
 def _trial(ctx: Context, st: _State, step: np.ndarray) -> tuple[np.ndarray, Rows]:
@@ -158,7 +169,7 @@ def _convexify_and_step(ctx: Context, st: _State, solver: QPSolver) -> tuple[_St
             # Rejected: retry once with the goal residual corrected (second order), judged
             # against the same predicted improvement.
             step = step.copy()
-            step[-6:] += goal_correction(rows, new_rows)
+            step[-6:] += goal_correction(rows, new_rows, goal_tolerances(ctx.problem))
             step[-6:] = np.clip(step[-6:], JOINT_LOWER - st.q[-1], JOINT_UPPER - st.q[-1])
             new_q, new_rows = _trial(ctx, st, step)
         if old - merit(new_q, new_rows, st.mu) >= cfg.improve_ratio * predicted:
@@ -345,4 +356,5 @@ def plan_leg(problem: LegProblem, config: SQPConfig = _DEFAULT_CONFIG) -> SQPRes
         mu=st.mu,
         dense_points=len(st.points) - (problem.n_waypoints - 1),
         qp_size=size,
+        feature_cost=rows.cost,
     )

@@ -33,6 +33,14 @@ class FeatureConstraint(NamedTuple):
     zeta: float
 
 
+class FeatureCost(NamedTuple):
+    """A cost ``sum_t sum_k weights[k] * f_k(q_t)`` over waypoints 2..L, linear in the pipe
+    features ``names`` (e.g. a learned reward's negative, :mod:`cbnirl.inference.arm_maxent`)."""
+
+    names: tuple[str, ...]
+    weights: np.ndarray  # (K,) per unit of each feature
+
+
 @dataclass(frozen=True, eq=False)
 class LegProblem:
     """One leg: from ``q0`` to a clamp pose under active feature constraints.
@@ -63,6 +71,13 @@ class LegProblem:
     initial : array (L, 6), optional
         The initial trajectory (default: linear interpolation from ``q0`` to an IK solution of
         the goal from ``q0``); its first row is replaced by ``q0``.
+    feature_cost : FeatureCost, optional
+        A cost linear in pipe features, added to the displacement cost (default: none).
+    goal_tolerance : (float, float)
+        How far the last waypoint may be from the goal: per position component (m) and per
+        axis component normal to ``u*`` (about rad). (0, 0), the default, is the exact pose; a
+        learned subgoal is a roadmap state, known only to the roadmap's resolution, and where
+        it lies within ``margin`` of the pipe an exact goal contradicts the clearance.
     """
 
     scene: ArmScene
@@ -77,15 +92,22 @@ class LegProblem:
     margin: float = 0.01
     symmetric: bool = False
     initial: np.ndarray | None = None
+    feature_cost: FeatureCost | None = None
+    goal_tolerance: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__  # frozen: normalise once here
         q0 = np.asarray(self.q0, float).reshape(-1)
         if q0.shape != (6,) or not np.all(np.isfinite(q0)):
             raise ValueError(f"q0 must be 6 finite joint angles, got {self.q0!r}")
-        if np.any(q0 < JOINT_LOWER) or np.any(q0 > JOINT_UPPER):
+        # A previous leg's end may overshoot a limit by the QP's tolerance: clip within 1e-7.
+        if np.any(q0 < JOINT_LOWER - 1e-7) or np.any(q0 > JOINT_UPPER + 1e-7):
             raise ValueError(f"q0 {q0} is outside the joint limits")
-        set_(self, "q0", q0)
+        set_(self, "q0", np.clip(q0, JOINT_LOWER, JOINT_UPPER))
+        tol = tuple(float(t) for t in self.goal_tolerance)
+        if len(tol) != 2 or not all(t >= 0 for t in tol):
+            raise ValueError(f"goal_tolerance must be two numbers >= 0, got {self.goal_tolerance}")
+        set_(self, "goal_tolerance", tol)
         set_(self, "goal_position", _vector3(self.goal_position, "goal_position"))
         axis = _vector3(self.goal_axis, "goal_axis")
         if np.linalg.norm(axis) < 1e-9:
@@ -111,6 +133,22 @@ class LegProblem:
             if init.shape != (self.n_waypoints, 6):
                 raise ValueError(f"initial must be ({self.n_waypoints}, 6), got {init.shape}")
             set_(self, "initial", init)
+        if self.feature_cost is not None:
+            set_(self, "feature_cost", _feature_cost(self.feature_cost, self.pipe))
+
+
+def _feature_cost(cost: FeatureCost, pipe: Pipe | None) -> FeatureCost:
+    """``cost`` checked (known features, one finite weight each, a pipe to measure them on)."""
+    names = tuple(str(n) for n in cost.names)
+    weights = np.asarray(cost.weights, float).reshape(-1)
+    unknown = [n for n in names if n not in PIPE_FEATURES]
+    if unknown:
+        raise ValueError(f"feature_cost: unknown features {unknown}; choose from {PIPE_FEATURES}")
+    if weights.shape != (len(names),) or not np.all(np.isfinite(weights)):
+        raise ValueError(f"feature_cost: expected {len(names)} finite weights, got {cost.weights}")
+    if pipe is None:
+        raise ValueError("feature_cost needs a pipe (none given, none in the scene)")
+    return FeatureCost(names, weights)
 
 
 def _vector3(x: np.ndarray, name: str) -> np.ndarray:
@@ -180,6 +218,7 @@ class SQPResult(NamedTuple):
     mu: float  # the final penalty weight
     dense_points: int  # collision points added between waypoints
     qp_size: QPSize
+    feature_cost: float = 0.0  # the problem's FeatureCost at q (0 without one)
 
     @property
     def success(self) -> bool:

@@ -12,7 +12,9 @@ group's multipliers instead of the largest).
 The QP's variables are ``z = (dq, s)``: the steps of the free waypoints ``q_2..q_L``, boxed by
 the trust region and the joint limits (:func:`trust_box`), and the slacks, ``s >= 0``. The cost
 ``sum ||q_{t+1} - q_t||^2`` is quadratic, so its model is exact (:func:`cost_hessian`,
-:func:`cost_gradient`).
+:func:`cost_gradient`). An optional feature cost (``Rows.cost``) enters the QP by its gradient
+alone, as a linear term (the Hessian stays the convex one of the displacements), the model merit
+by its linearisation and the exact merit by its value.
 
 Threads: proxsuite's dense solver uses OpenMP; with two busy cores its default of one thread
 per core made each QP 3-4 times slower. ``torch.set_num_threads(1)`` (the tests and benchmark
@@ -90,6 +92,8 @@ def build_qp(q: np.ndarray, rows: Rows, mu: float, trust: float, hessian: np.nda
     H = np.zeros((n_q + n_s, n_q + n_s))
     H[:n_q, :n_q] = hessian
     g = np.concatenate([cost_gradient(q), np.full(n_s, mu)])
+    if rows.cost_gradient is not None:
+        g[:n_q] += rows.cost_gradient
     slack = np.zeros((len(rows.value), n_s))
     slack[np.arange(len(rows.value)), rows.group] = -1.0
     C = np.hstack([rows.jacobian, slack])
@@ -104,12 +108,17 @@ def model_merit(q: np.ndarray, step: np.ndarray, rows: Rows, mu: float) -> float
     new = q.copy()
     new[1:] += step.reshape(-1, 6)
     lin = rows.value + rows.jacobian @ step
-    return trajectory_cost(new) + mu * group_violation(lin, rows.group, len(rows.kind)).sum()
+    out = trajectory_cost(new) + mu * group_violation(lin, rows.group, len(rows.kind)).sum()
+    if rows.cost_gradient is not None:  # the feature cost, linearised
+        out += rows.cost + float(rows.cost_gradient @ step)
+    return out
 
 
 def merit(q: np.ndarray, rows: Rows, mu: float) -> float:
-    """``cost + mu * sum of group violations`` of trajectory ``q`` with its rows."""
-    return trajectory_cost(q) + mu * group_violation(rows.value, rows.group, len(rows.kind)).sum()
+    """``cost + mu * sum of group violations`` of trajectory ``q`` with its rows (plus the
+    feature cost, ``rows.cost``, 0 without one)."""
+    penalty = mu * group_violation(rows.value, rows.group, len(rows.kind)).sum()
+    return trajectory_cost(q) + penalty + rows.cost
 
 
 class QPSolver:

@@ -22,6 +22,10 @@ padded with inactive rows so the QP keeps its shape between iterations (then pro
 updated and warm-started rather than rebuilt). The true merit uses every pair, so a pair left
 out that the step pushes into the margin shows up in the ratio test and the step is rejected.
 
+Feature cost. A problem's optional :class:`~cbnirl.sim.sqp_problem.FeatureCost` is no
+constraint: its value at ``q_2..q_L`` and, when linearising, its gradient ride along in
+:class:`Rows` (``cost``, ``cost_gradient``) for the QP's linear term and the merits.
+
 Collision points. A point ``(t, s)`` is the configuration ``(1 - s) q_t + s q_{t+1}``
 (:func:`collision_configs`; ``t`` 0-based): the free waypoints are the points ``(t, 0)``,
 ``t = 1..L-1``, and the dense check adds points between them. A point's gradient splits between
@@ -57,6 +61,8 @@ class Rows(NamedTuple):
     jacobian: np.ndarray | None  # (m, 6 (L - 1)) d g / d (q_2..q_L), or None
     group: np.ndarray  # (m,) int, the slack group of each row
     kind: np.ndarray  # (n_groups,) int, GOAL / FEATURES / COLLISION
+    cost: float = 0.0  # the problem's feature cost (0 without one)
+    cost_gradient: np.ndarray | None = None  # (6 (L - 1),) its gradient, when linearised
 
 
 class FeatureRow(NamedTuple):
@@ -111,16 +117,24 @@ class Block(NamedTuple):
     kind: int
 
 
+def goal_tolerances(problem: LegProblem) -> np.ndarray:
+    """``(5,)`` how far each goal component ``h_i`` may stray (``LegProblem.goal_tolerance``)."""
+    pos, axis = problem.goal_tolerance
+    return np.array([pos, pos, pos, axis, axis])
+
+
 def _goal_block(ctx: Context, p: np.ndarray, u: np.ndarray, jac: np.ndarray | None) -> Block:
     """Goal rows at the last waypoint from its clamp pose ``(p, u)`` and the clamp's geometric
     Jacobian ``jac (6, 6)`` (rows v, omega) there, or None.
 
-    Rows 0..4 are ``h``: position error, then ``u . e_1``, ``u . e_2``; rows 5..9 are ``-h``
-    (so ``|h_i|`` is the violation of group i); then, if the sign matters, ``-u . u*``.
+    Rows 0..4 are ``h - tol``: position error, then ``u . e_1``, ``u . e_2``; rows 5..9 are
+    ``-h - tol`` (so ``max(|h_i| - tol_i, 0)`` is the violation of group i); then, if the sign
+    matters, ``-u . u*``.
     """
     prob, e = ctx.problem, ctx.axis_basis
     h = np.concatenate([p - prob.goal_position, e @ u])
-    value, group = np.concatenate([h, -h]), np.tile(np.arange(5), 2)
+    tol = goal_tolerances(prob)
+    value, group = np.concatenate([h - tol, -h - tol]), np.tile(np.arange(5), 2)
     dh = None
     if jac is not None:
         du = _cross_columns(jac[3:], u)  # d u / d q_j = omega_j x u
@@ -262,4 +276,26 @@ def evaluate_rows(ctx: Context, q: np.ndarray, points: np.ndarray, jacobian: boo
             f, df = pipe_features_torch(prob.pipe, pt, ut, ctx.start, ctx.names).numpy(), None
         blocks.append(_feature_block(ctx, f, df))
     blocks.append(_collision_block(ctx, q, points, jacobian))
-    return _stack(blocks)
+    rows = _stack(blocks)
+    if prob.feature_cost is not None:
+        cost, grad = feature_cost(ctx, free, p, u, jacobian)
+        rows = rows._replace(cost=cost, cost_gradient=grad)
+    return rows
+
+
+def feature_cost(
+    ctx: Context, free: np.ndarray, p: np.ndarray, u: np.ndarray, jacobian: bool
+) -> tuple[float, np.ndarray | None]:
+    """The problem's feature cost ``sum_t c . f(q_t)`` at the free waypoints ``free (L-1, 6)``
+    (clamp poses ``p, u (L-1, 3)``), and its gradient ``(6 (L-1),)`` or None: waypoint t's
+    features depend on ``q_t`` only, so its block is ``c^T df_t / dq_t``."""
+    prob = ctx.problem
+    cost = prob.feature_cost
+    grad = None
+    if jacobian:
+        f, df = feature_jacobian(prob.kin, prob.pipe, ctx.start, free, cost.names)
+        grad = np.einsum("lkj,k->lj", df, cost.weights).reshape(-1)
+    else:
+        pt, ut = torch.as_tensor(p), torch.as_tensor(u)
+        f = pipe_features_torch(prob.pipe, pt, ut, ctx.start, cost.names).numpy()
+    return float((f @ cost.weights).sum()), grad

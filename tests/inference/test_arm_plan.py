@@ -8,7 +8,14 @@ import pytest
 
 from cbnirl.analysis.fitjob import fit_world
 from cbnirl.analysis.predictjob import run_task
-from cbnirl.inference.arm_plan import PlanConfig, leg_specs, plan_far_end, plan_task
+from cbnirl.inference.arm_plan import (
+    LegSpec,
+    PlanConfig,
+    leg_specs,
+    plan_far_end,
+    plan_task,
+    split_leg,
+)
 from cbnirl.inference.arm_problem import arm_problem_config
 from cbnirl.inference.fit import FitConfig
 from cbnirl.inference.predict import PredictConfig
@@ -17,6 +24,7 @@ from cbnirl.sim.initial_poses import sample_initial_poses
 from cbnirl.sim.kinematics import ArmKinematics
 from cbnirl.sim.pipe_world import load_pipe_world, pipe_world
 from cbnirl.sim.pipes import pipe_features
+from cbnirl.sim.sqp import FeatureConstraint
 from cbnirl.sim.tool_roadmap import ToolRoadmapConfig
 from cbnirl.sim.tool_space import split
 
@@ -100,3 +108,23 @@ def test_own_entry_rule_enters_bands_first() -> None:
         before = part.subgoal_features
     with pytest.raises(ValueError, match="rule"):
         task_from_mode(run.problem, run.layout, run.result.mode, "bogus")
+
+
+@pytest.mark.parametrize("n", [2, 5, 20, 21, 47])
+def test_split_leg_cuts_long_bands_on_replay_states(n: int) -> None:
+    rng = np.random.default_rng(n)
+    path = rng.normal(size=(n, 6))
+    cons = (FeatureConstraint("centre_alignment", 0.0, 0.01),)
+    band = LegSpec("band", path[-1], cons, path)
+    pieces = split_leg(band, 20)
+    assert all(len(p.path) <= 20 for p in pieces)
+    assert len(pieces) == (1 if n <= 20 else int(np.ceil((n - 1) / 19)))
+    np.testing.assert_array_equal(
+        np.vstack([pieces[0].path[:1], *[p.path[1:] for p in pieces]]), path
+    )
+    for p in pieces:
+        np.testing.assert_array_equal(p.goal, p.path[-1])
+        assert p.constraints == cons and p.kind == "band"
+    # Unconstrained legs and a cap of 0 are left whole.
+    assert split_leg(band._replace(kind="goal"), 20) == [band._replace(kind="goal")]
+    assert split_leg(band, 0) == [band]

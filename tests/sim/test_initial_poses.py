@@ -10,7 +10,12 @@ import pytest
 from cbnirl.sim.arm_scene import HOME_Q, ArmScene
 from cbnirl.sim.collision_distance import CollisionDistance
 from cbnirl.sim.ik import home_posture, posture_distance
-from cbnirl.sim.initial_poses import MIN_HEIGHT, arm_clearance, sample_initial_poses
+from cbnirl.sim.initial_poses import (
+    MIN_HEIGHT,
+    arm_clearance,
+    encircles,
+    sample_initial_poses,
+)
 from cbnirl.sim.kinematics import ArmKinematics
 from cbnirl.sim.pipe_world import load_pipe_world
 from cbnirl.sim.tool_space import split
@@ -28,6 +33,7 @@ def test_poses_are_free_reachable_and_repeatable(name: str) -> None:
     assert (np.abs(p - c0) <= 0.15 + 1e-12).all() and (p[:, 2] >= MIN_HEIGHT).all()
     assert (u @ t0 >= 0).all()
     assert not world.in_collision(poses.states).any()
+    assert not encircles(world.pipe.centerline, p, u).any()
     scene = ArmScene(world.pipe)
     for q, pj, uj in zip(poses.q, p, u, strict=True):
         got_p, got_u = scene.clamp_pose(q)
@@ -69,3 +75,31 @@ def test_arm_clearance_agrees_with_the_collision_check() -> None:
         seen.add(bool(arm_hits))
     assert seen == {True, False}
     assert arm_clearance(distance, HOME_Q) > 0.02
+
+
+def test_encircles_is_the_line_through_the_ring_disc() -> None:
+    rng = np.random.default_rng(21)
+    world = load_pipe_world("bend90")
+    line = world.pipe.centerline
+    seg = rng.integers(0, len(line) - 1, 200)
+    s = rng.uniform(0.1, 0.9, (200, 1))
+    on = line[seg] + s * (line[seg + 1] - line[seg])
+    # Tilted up to 0.7 rad, centre 3 cm off the line: it crosses the disc within 4.3 cm.
+    u = line[seg + 1] - line[seg]
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    normal = np.cross(u, rng.normal(size=(200, 3)))
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    other = np.cross(u, normal)
+    angle = rng.uniform(0.0, 0.7, (200, 1))
+    u_tilted = np.cos(angle) * u + np.sin(angle) * np.where(
+        rng.random((200, 1)) < 0.5, normal, other
+    )
+    assert encircles(line, on + 0.03 * normal, u_tilted).all()
+    # The same rings 12 cm off the line (beyond the 5.8 cm radius) and in line with it do not.
+    assert not encircles(line, on + 0.12 * normal, u).any()
+    # A ring whose plane holds the line (axis normal to it) is beside it, never round it.
+    beside = on + 0.1 * normal
+    assert not encircles(line, beside, np.cross(u, normal)).any()
+    # Beyond the pipe's end the line does not continue.
+    end, t_end = line[-1], world.tangents[-1]
+    assert not encircles(line, end[None] + 0.05 * t_end, t_end[None]).any()

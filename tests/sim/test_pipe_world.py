@@ -195,3 +195,26 @@ def test_default_start_and_expert_demo_are_collision_free(worlds, name) -> None:
     legs = np.vstack([world.start, world.approach, pre, along])
     assert not world.in_collision(legs).any()
     assert not world.blocked(legs[:-1], legs[1:]).any()
+
+
+def test_default_starts_need_no_retreat(worlds) -> None:
+    for world in worlds.values():
+        assert world.retreat.shape == (0, 6)
+        c0, t0 = world.pipe.centerline[0], world.tangents[0]
+        p, _ = split(world.approach, world.weight)
+        np.testing.assert_allclose(p, c0 - 0.10 * t0 + 0.15 * side_direction(t0), atol=1e-12)
+
+
+def test_a_start_below_the_pipe_is_guided_round_its_end_unblocked(worlds) -> None:
+    # A random initial pose of Table 1 (seed 1): the clamp below the straight pipe, past its
+    # opening, tilted. The way to an approach waypoint above the pipe goes through it; this
+    # start's guidance approaches from below and every move up to the opening is clear.
+    base = worlds["straight"]
+    u = np.array([-0.13, 0.35, -0.93])
+    world = pipe_world(base.pipe, np.concatenate([[0.399, -0.113, 0.191], u / np.linalg.norm(u)]))
+    assert not world.in_collision(world.start[None])[0]
+    p, _ = split(world.approach, world.weight)
+    assert p[2] < world.pipe.centerline[0, 2]  # on the start's side, below the pipe
+    head = world.guidance[: len(world.retreat) + 2]  # start, retreat poses, approach
+    assert not world.blocked(head[:-1], head[1:]).any()
+    assert not world.in_collision(head).any()

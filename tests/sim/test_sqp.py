@@ -350,3 +350,50 @@ def test_bad_problems_are_refused(kin, straight) -> None:
         LegProblem(ArmScene(), kin, q0, goal, axis, STRAIGHT_CONSTRAINTS)
     with pytest.raises(ValueError, match="initial"):
         LegProblem(scene, kin, q0, goal, axis, initial=np.zeros((3, 6)))
+
+
+# --- goal tolerance ----------------------------------------------------------------------------
+
+
+def test_goal_tolerance_stops_short_within_it(kin) -> None:
+    scene = ArmScene()
+    q_goal = HOME_Q + np.array([0.4, -0.2, 0.3, 0.2, 0.3, 0.5])
+    p, u = _goal_pose(scene, q_goal)
+    exact = plan_leg(LegProblem(scene, kin, HOME_Q, p, u, n_waypoints=12))
+    tol = (0.02, 0.05)
+    res = plan_leg(LegProblem(scene, kin, HOME_Q, p, u, n_waypoints=12, goal_tolerance=tol))
+    assert exact.converged and res.converged, res.reason
+    p_end, u_end = scene.clamp_pose(res.q[-1])
+    err = np.abs(p_end - p)
+    assert err.max() <= tol[0] + 1e-4
+    assert (
+        np.abs(np.linalg.svd(np.eye(3) - np.outer(u, u))[0][:, :2].T @ u_end).max() <= tol[1] + 1e-3
+    )
+    assert res.cost < exact.cost - 1e-4  # the slack is used: the optimum stops short
+    assert err.max() >= tol[0] - 1e-3  # on the boundary of the tolerance box
+
+
+def test_goal_inside_the_margin_needs_a_tolerance(kin, straight) -> None:
+    # The far end 1.7 cm off the centre line: the ring clears the pipe by 3 mm there, inside a
+    # 4 mm margin. Held exactly, the goal contradicts the margin; with a 1 cm tolerance the leg
+    # ends clear of it.
+    pipe, scene, q0, goal, axis = straight
+    off = goal + 0.017 * np.array([0.0, 0.0, 1.0])
+    cons = (("centre_alignment", 0.0, 0.02), ("relative_orientation", 0.0, 0.1))
+    common = dict(pipe=pipe, n_waypoints=20, margin=0.004)
+    exact = plan_leg(LegProblem(scene, kin, q0, off, axis, cons, **common))
+    loose = plan_leg(
+        LegProblem(scene, kin, q0, off, axis, cons, goal_tolerance=(0.01, 0.1), **common)
+    )
+    assert not exact.converged and "collision" in exact.reason
+    assert loose.success, loose.reason
+    dist = CollisionDistance(scene, cutoff=0.05)
+    assert min(dist.query(q, gradient=False).distance.min(initial=1.0) for q in loose.q) >= 0.003
+    p_end, _ = scene.clamp_pose(loose.q[-1])
+    assert np.abs(p_end - off).max() <= 0.01 + 1e-4
+
+
+def test_bad_goal_tolerance_is_refused(kin, straight) -> None:
+    pipe, scene, q0, goal, axis = straight
+    with pytest.raises(ValueError, match="goal_tolerance"):
+        LegProblem(scene, kin, q0, goal, axis, goal_tolerance=(-0.01, 0.1))
