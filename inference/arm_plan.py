@@ -297,7 +297,7 @@ def plan_specs(
     scene: ArmScene,
     kin: ArmKinematics,
 ) -> TaskPlan:
-    """Plan legs one after another from ``q0``; stop at the first that fails. If one fails and
+    """Plan legs one after another from ``q0``; stop at the first that fails. If a leg fails and
     ``cfg.retry``, plan them all again with the free legs before the first band started on the
     home branch (:func:`_posture_line`): the arm configuration they end in decides whether the
     band's legs can follow the pipe, and neither start wins everywhere (measured, 16 poses each:
@@ -306,7 +306,8 @@ def plan_specs(
     t0 = time.perf_counter()
     plan = _plan_chain(specs, world, q0, cfg, scene, kin, False)
     has_approach = len(specs) > 1 and not specs[0].constraints
-    if not plan.success and cfg.retry and cfg.init == "replay" and has_approach:
+    failed_leg = any(not leg.result.success for leg in plan.legs)
+    if failed_leg and cfg.retry and cfg.init == "replay" and has_approach:
         again = _plan_chain(specs, world, q0, cfg, scene, kin, True)
         if again.success:
             plan = again
