@@ -10,9 +10,15 @@ at every waypoint. A constrained leg whose replay starts outside its band is pla
 entry leg to the replay's first state in the band, then the banded leg; an SQP leg cannot hold
 a constraint its fixed first waypoint violates.
 
-``init="replay"`` starts each leg's optimisation from the replay's own path (inverse kinematics
-along it, resampled to the leg's waypoints); ``init="line"`` from the straight line in joint
-space to the goal's IK solution, TrajOpt's usual start.
+Initial guesses. ``init="band"`` (the default) starts a leg that holds a learned constraint from
+the replay's own path there (inverse kinematics along it, resampled to the leg's waypoints) and
+every other leg from the straight line in joint space to the goal's IK solution, TrajOpt's usual
+start (``init="line"`` everywhere; ``init="replay"``: the replay everywhere). Inside a learned
+band the replay is the learned constraint carried out on the new pipe; outside one it is the
+roadmap's shortest collision-free path, a global planner the paper's TO does not have. With the
+replay everywhere, TO+BN-IRL inherited that planner and threaded the bent pipes (measured, 10
+poses each: 9/10 bend90, 10/10 multibend), unlike the paper's 0/100; with ``"band"`` it fails
+there as in the paper (0/5 bend90) while TO+CBN-IRL succeeds (5/5).
 """
 
 from __future__ import annotations
@@ -35,7 +41,7 @@ from cbnirl.sim.pipes import pipe_features
 from cbnirl.sim.sqp import FeatureConstraint, LegProblem, SQPConfig, SQPResult, plan_leg
 from cbnirl.sim.tool_space import interpolate, split
 
-INITS = ("replay", "line")
+INITS = ("band", "replay", "line")
 
 
 @dataclass(frozen=True)
@@ -49,7 +55,7 @@ class PlanConfig:
     margin : least clearance (m) to pipe and table. 4 mm: the ring clears the pipe by 2 cm when
         centred, and a learned co-axial band lets its centre stray about 1.2 cm, so a 1 cm
         margin contradicts the band (measured: the band legs then fail on the margin alone).
-    init : ``"replay"`` or ``"line"`` (module docstring).
+    init : ``"band"``, ``"replay"`` or ``"line"`` (module docstring).
     far_end_tolerance : (m, rad): how close to the far end's pose the last waypoint must be.
     subgoal_tolerance : (m, about rad): how close to a learned subgoal's pose a leg that is not
         the last must end (``LegProblem.goal_tolerance``). A subgoal is a roadmap state (5000
@@ -66,7 +72,7 @@ class PlanConfig:
     min_waypoints: int = 8
     max_waypoints: int = 40
     margin: float = 0.004
-    init: str = "replay"
+    init: str = "band"
     far_end_tolerance: tuple[float, float] = (0.01, 0.1)
     subgoal_tolerance: tuple[float, float] = (0.01, 0.1)
     retry: bool = True
@@ -109,6 +115,7 @@ class LegSpec(NamedTuple):
     goal: np.ndarray  # (6,)
     constraints: tuple[FeatureConstraint, ...]
     path: np.ndarray  # (n, 6) the replay's poses for this leg (the initial guess)
+    learned: bool = False  # the replay held a learned constraint here (collision alone counts)
 
 
 def leg_constraints(part: LearnedPartition, scale: float | None) -> tuple[FeatureConstraint, ...]:
@@ -150,7 +157,8 @@ def leg_specs(task: LearnedTask, pred: Prediction, max_states: int = 0) -> list[
                 cut = int(inside[0]) + 1
                 specs.append(LegSpec("entry", path[cut], (), path[: cut + 1]))
                 path = path[cut:]
-        spec = LegSpec("band" if cons else "goal", path[-1], cons, path)
+        learned = part.columns.size > 0 and leg.band_scale is not None
+        spec = LegSpec("band" if cons else "goal", path[-1], cons, path, learned)
         specs.extend(split_leg(spec, max_states))
     return specs
 
@@ -170,7 +178,7 @@ def split_leg(spec: LegSpec, max_states: int) -> list[LegSpec]:
     pieces = int(np.ceil((n - 1) / (max_states - 1)))
     cuts = np.linspace(0, n - 1, pieces + 1).round().astype(int)
     return [
-        LegSpec("band", spec.path[b], spec.constraints, spec.path[a : b + 1])
+        LegSpec("band", spec.path[b], spec.constraints, spec.path[a : b + 1], spec.learned)
         for a, b in zip(cuts[:-1], cuts[1:], strict=True)
     ]
 
@@ -232,12 +240,12 @@ def _posture_line(kin, world: PipeWorld, spec: LegSpec, q_start, cfg: PlanConfig
 
 
 def _initial(kin, world: PipeWorld, spec: LegSpec, q_start, cfg: PlanConfig, init: str, approach):
-    if init == "line":
-        return None
     if approach:  # a free leg before any band: end it on the home branch
         guess = _posture_line(kin, world, spec, q_start, cfg)
         if guess is not None:
             return guess
+    if init == "line" or (init == "band" and not spec.learned):
+        return None
     q, ok = _track(kin, world, spec.path, q_start)
     ok[0] = True  # the leg's first pose is where the arm is
     q[0] = q_start
@@ -262,7 +270,7 @@ def _plan_spec(
     ``approach`` leg (free, before any band) starts from :func:`_posture_line` instead of the
     replay."""
     p, u = split(spec.goal, world.weight)
-    inits = (cfg.init, *(i for i in INITS if i != cfg.init and cfg.retry))
+    inits = (cfg.init, *(("line",) if cfg.retry and cfg.init != "line" else ()))
     result, tried = None, []
     for init in inits:
         initial = _initial(kin, world, spec, q_now, cfg, init, approach)
@@ -307,7 +315,7 @@ def plan_specs(
     plan = _plan_chain(specs, world, q0, cfg, scene, kin, False)
     has_approach = len(specs) > 1 and not specs[0].constraints
     failed_leg = any(not leg.result.success for leg in plan.legs)
-    if failed_leg and cfg.retry and cfg.init == "replay" and has_approach:
+    if failed_leg and cfg.retry and has_approach:
         again = _plan_chain(specs, world, q0, cfg, scene, kin, True)
         if again.success:
             plan = again
