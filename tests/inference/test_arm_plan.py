@@ -128,3 +128,22 @@ def test_split_leg_cuts_long_bands_on_replay_states(n: int) -> None:
     # Unconstrained legs and a cap of 0 are left whole.
     assert split_leg(band._replace(kind="goal"), 20) == [band._replace(kind="goal")]
     assert split_leg(band, 0) == [band]
+
+
+def test_band_init_uses_the_replay_only_where_a_learned_constraint_holds(task, start) -> None:
+    from cbnirl.inference.arm_plan import _initial
+    from cbnirl.inference.pipe_replay import predict_pipe
+
+    world, q0 = start
+    pred = predict_pipe(task, world, PredictConfig(roadmap=ROADMAP))
+    specs = leg_specs(task, pred)
+    assert any(s.learned for s in specs)
+    kin, cfg = ArmKinematics(), PlanConfig()
+    for spec in specs:
+        free = spec._replace(learned=False)  # TrajOpt's straight line: no roadmap path
+        assert _initial(kin, world, free, q0, cfg, "band", False) is None
+        guess = _initial(kin, world, spec, q0, cfg, "band", False)
+        if spec.learned and guess is not None:
+            assert guess.shape == (min(max(len(spec.path), 8), 40), 6)
+            np.testing.assert_allclose(guess[0], q0)
+        assert _initial(kin, world, spec, q0, cfg, "line", False) is None
