@@ -36,7 +36,7 @@ weights 0, 0.03, 0.1, 0.3 and 1, the bent pipes never at any weight; at 1, one p
 
 from __future__ import annotations
 
-import time
+from dataclasses import replace
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -44,10 +44,8 @@ import numpy as np
 from cbnirl.inference.arm_plan import (
     LegSpec,
     PlanConfig,
-    PlannedLeg,
     TaskPlan,
-    _at_far_end,
-    is_threaded,
+    plan_specs,
     waypoints,
 )
 from cbnirl.inference.maxent_fit import MaxEntConfig, fit_maxent
@@ -55,8 +53,7 @@ from cbnirl.sim.arm_scene import ArmScene
 from cbnirl.sim.kinematics import ArmKinematics
 from cbnirl.sim.pipe_world import PipeWorld
 from cbnirl.sim.pipes import PIPE_FEATURES
-from cbnirl.sim.sqp import FeatureCost, LegProblem, plan_leg
-from cbnirl.sim.tool_space import split
+from cbnirl.sim.sqp import FeatureCost
 
 MAXENT_WEIGHT = 0.3  # lam: per unit of mean reward over the waypoints (module docstring)
 REWARD_FORMAT = "cbnirl-tool-reward/1"
@@ -216,40 +213,9 @@ def plan_maxent(
     cfg.validate()
     if not (np.isfinite(weight) and weight >= 0):
         raise ValueError(f"weight must be finite and >= 0, got {weight!r}")
-    q0 = np.asarray(q0, float)
     scene = scene or ArmScene(world.pipe)
     kin = kin or ArmKinematics()
-    t0 = time.perf_counter()  # as plan_specs: the plan, not building the scene
+    line = replace(cfg, init="line", retry=False)  # TO+Human's one guess (plan_far_end)
     spec = LegSpec("goal", world.goal, (), np.vstack([world.start, world.goal]))
-    n = waypoints(spec, cfg)
-    p, u = split(spec.goal, world.weight)
-    problem = LegProblem(
-        scene=scene,
-        kin=kin,
-        q0=q0,
-        goal_position=p,
-        goal_axis=u,
-        pipe=world.pipe,
-        start=world.start_position,
-        n_waypoints=n,
-        margin=cfg.margin,
-        feature_cost=maxent_cost(reward, weight, n),
-    )
-    leg = PlannedLeg(spec.kind, spec.goal, (), plan_leg(problem, cfg.sqp))
-    return _task_plan(world, scene, kin, leg, cfg, time.perf_counter() - t0)
-
-
-def _task_plan(world, scene, kin, leg: PlannedLeg, cfg: PlanConfig, seconds: float) -> TaskPlan:
-    """The plan of one leg, judged as :func:`cbnirl.inference.arm_plan.plan_specs` judges."""
-    result = leg.result
-    q = result.q if result.success else result.q[:1]  # a failed leg is no path to follow
-    reason = ""
-    if not result.success:
-        reason = f"leg 1 (goal): {result.reason or 'collision between waypoints'}"
-    reached = _at_far_end(scene, world, q[-1], cfg.far_end_tolerance)
-    threaded = is_threaded(kin, world, q)
-    if not reason and not reached:
-        reason = "the last leg ends short of the far end"
-    if not reason and not threaded:
-        reason = "the clamp reaches the far end without the pipe passing through it"
-    return TaskPlan(q, (leg,), reached, not reason, reason, seconds, threaded)
+    spec = spec._replace(cost=maxent_cost(reward, weight, waypoints(spec, line)))
+    return plan_specs([spec], world, q0, line, scene, kin)

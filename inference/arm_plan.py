@@ -38,7 +38,14 @@ from cbnirl.sim.ik import home_posture, solve_ik, tool_forward, track_poses
 from cbnirl.sim.kinematics import ArmKinematics
 from cbnirl.sim.pipe_world import TOOL_FEATURES, PipeWorld
 from cbnirl.sim.pipes import pipe_features
-from cbnirl.sim.sqp import FeatureConstraint, LegProblem, SQPConfig, SQPResult, plan_leg
+from cbnirl.sim.sqp import (
+    FeatureConstraint,
+    FeatureCost,
+    LegProblem,
+    SQPConfig,
+    SQPResult,
+    plan_leg,
+)
 from cbnirl.sim.tool_space import interpolate, split
 
 INITS = ("band", "replay", "line")
@@ -116,6 +123,7 @@ class LegSpec(NamedTuple):
     constraints: tuple[FeatureConstraint, ...]
     path: np.ndarray  # (n, 6) the replay's poses for this leg (the initial guess)
     learned: bool = False  # the replay held a learned constraint here (collision alone counts)
+    cost: FeatureCost | None = None  # a cost linear in pipe features (TO+MaxEnt's reward)
 
 
 def leg_constraints(part: LearnedPartition, scale: float | None) -> tuple[FeatureConstraint, ...]:
@@ -290,6 +298,7 @@ def _plan_spec(
             margin=cfg.margin,
             initial=initial,
             goal_tolerance=(0.0, 0.0) if last else cfg.subgoal_tolerance,
+            feature_cost=spec.cost,
         )
         result = plan_leg(problem, cfg.sqp)
         if result.success or result.reason.startswith("infeasible"):

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from cbnirl.inference import arm_maxent, arm_plan
+from cbnirl.inference import arm_plan
 from cbnirl.inference.arm_maxent import (
     ToolReward,
     fit_tool_maxent,
@@ -116,7 +116,6 @@ def test_legs_are_to_plus_humans_with_the_cost(reward, start, monkeypatch) -> No
         return SimpleNamespace(q=q, success=False, reason="not planned")
 
     monkeypatch.setattr(arm_plan, "plan_leg", record)
-    monkeypatch.setattr(arm_maxent, "plan_leg", record)
     human = plan_far_end(world, q0, scene=scene, kin=kin)
     n = len(asked)
     plan = plan_maxent(world, q0, reward, scene=scene, kin=kin, weight=0.3)
