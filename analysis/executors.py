@@ -15,6 +15,8 @@ import importlib
 import json
 import logging
 import multiprocessing
+import os
+import sys
 import time
 import traceback
 from collections.abc import Callable, Iterable, Sequence
@@ -74,15 +76,44 @@ def run_inprocess(jobs: Iterable[Job], on_outcome: OnOutcome) -> None:
         on_outcome(key, execute(fn, kwargs))
 
 
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+
+
+def worker_threads(workers: int, cpus: int | None = None) -> int:
+    """Threads each of ``workers`` pool processes may use: the CPUs shared out, at least 1."""
+    return max(1, (cpus or os.cpu_count() or 1) // max(1, workers))
+
+
+def limit_threads(threads: int) -> None:
+    """Cap this process's OpenMP, BLAS and torch thread pools at ``threads``.
+
+    A pool worker's libraries each start one thread per core by default, so ``workers``
+    workers oversubscribe the machine ``workers``-fold; OpenMP threads then spin on cores
+    the others need (measured: proxsuite's QPs 3-4x slower, a Table 1 chunk 4x slower with
+    2 workers on 2 cores). The variables reach libraries loaded later; torch's pool, which
+    proxsuite's OpenMP shares, is set directly where torch is already loaded (a spawned worker
+    imports the parent's main module, and with it often torch, before this runs).
+    """
+    for name in THREAD_VARIABLES:
+        os.environ[name] = str(threads)
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(threads)
+
+
 def run_local(jobs: Sequence[Job], workers: int, on_outcome: OnOutcome) -> None:
-    """Run the tasks in a pool of ``workers`` fresh ("spawn") processes.
+    """Run the tasks in a pool of ``workers`` fresh ("spawn") processes, each with its share
+    of the CPUs' threads (:func:`limit_threads`).
 
     Spawned, not forked: a parent that imported JAX (threads, locks) can deadlock its forked
     children. A worker that dies (segfault, out of memory) breaks the pool: every task still
     running or queued is then reported as failed, and a rerun retries them.
     """
     ctx = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=min(workers, len(jobs)) or 1, mp_context=ctx)
+    n = min(workers, len(jobs)) or 1
+    pool = ProcessPoolExecutor(
+        max_workers=n, mp_context=ctx, initializer=limit_threads, initargs=(worker_threads(n),)
+    )
     try:
         futures: dict[Future, str] = {pool.submit(execute, fn, kw): key for key, fn, kw in jobs}
         pending = set(futures)

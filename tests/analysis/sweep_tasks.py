@@ -34,3 +34,10 @@ def markers(folder: Path) -> dict[int, int]:
         x = int(path.name.split(".")[0])
         counts[x] = counts.get(x, 0) + 1
     return counts
+
+
+def threads() -> dict:
+    """The worker's thread settings: the OpenMP variable and torch's pool size."""
+    import torch
+
+    return {"omp": os.environ.get("OMP_NUM_THREADS"), "torch": torch.get_num_threads()}

@@ -17,6 +17,7 @@ import cloudpickle
 import pytest
 
 from cbnirl.analysis.errors import SweepError
+from cbnirl.analysis.executors import worker_threads
 from cbnirl.analysis.sweep import Task, add_executor_args, collect, executor_kwargs, run_sweep
 
 HERE = Path(__file__).resolve().parent
@@ -80,6 +81,18 @@ def test_lambdas_and_module_function_strings_reach_workers(tmp_path):
     assert [f.key for f in report.failures] == ["not-a-dict"]
     assert "TypeError: a task must return a dict, got list" in report.failures[0].error
     assert [r["result"] for r in collect(tmp_path)] == [{"y": 2}, {"a": 2}]
+
+
+def test_local_workers_share_out_the_cpus_threads(tmp_path, tasks_mod):
+    # Two workers each with a thread per core oversubscribe the machine (proxsuite's OpenMP
+    # spins): each gets its share, at least one.
+    assert worker_threads(2, cpus=2) == 1 and worker_threads(3, cpus=8) == 2
+    assert worker_threads(4, cpus=2) == 1
+    tasks = [Task(f"t{i}", tasks_mod.threads, {}) for i in range(2)]
+    run_sweep(tasks, tmp_path, workers=2, progress=False)
+    expected = worker_threads(2)
+    for record in collect(tmp_path):
+        assert record["result"] == {"omp": str(expected), "torch": expected}
 
 
 def test_killed_sweep_resumes_without_recomputing_finished_tasks(tmp_path, tasks_mod):
