@@ -11,14 +11,18 @@ entry leg to the replay's first state in the band, then the banded leg; an SQP l
 a constraint its fixed first waypoint violates.
 
 Initial guesses. ``init="band"`` (the default) starts a leg that holds a learned constraint from
-the replay's own path there (inverse kinematics along it, resampled to the leg's waypoints) and
-every other leg from the straight line in joint space to the goal's IK solution, TrajOpt's usual
-start (``init="line"`` everywhere; ``init="replay"``: the replay everywhere). Inside a learned
-band the replay is the learned constraint carried out on the new pipe; outside one it is the
-roadmap's shortest collision-free path, a global planner the paper's TO does not have. With the
+the replay's own path there (inverse kinematics along it, resampled to the leg's waypoints), and
+any other leg from the replay while the pipe is not through the ring, then the straight joint
+line to the goal's IK solution (:func:`in_pipe`; a leg that starts in the pipe: the line
+throughout, TrajOpt's usual start). ``init="line"``: the line everywhere; ``init="replay"``: the
+replay everywhere. Inside a learned band the replay is the learned constraint carried out on the
+new pipe; outside the pipe it is a collision-free way to the opening, which any motion planner
+could give TrajOpt. Along the pipe without a band it is the roadmap's shortest collision-free
+path: the task's own work, done by a global planner the paper's TO does not have. With the
 replay everywhere, TO+BN-IRL inherited that planner and threaded the bent pipes (measured, 10
 poses each: 9/10 bend90, 10/10 multibend), unlike the paper's 0/100; with ``"band"`` it fails
-there as in the paper (0/5 bend90) while TO+CBN-IRL succeeds (5/5).
+there as in the paper (0/5 bend90) while TO+CBN-IRL succeeds (5/5). The replay up to the pipe
+rescued approach legs the line ran into the pipe (bend180, initial pose 3 of seed 0).
 """
 
 from __future__ import annotations
@@ -69,7 +73,8 @@ class PlanConfig:
         states, neighbours up to 4 cm apart), so its pose is known only to about a centimetre;
         held exactly, a subgoal the replay put 2 mm from the pipe contradicts the margin
         (measured: most bend180 failures were such last legs).
-    retry : a leg that fails from one initial guess (``init``) is planned again from the other.
+    retry : a learned leg (or any leg, with ``init="replay"``) that fails from the replay is
+        planned again from the line.
     max_band_states : banded legs longer than this many replay states are planned in pieces
         (:func:`split_leg`; 0: never).
     sqp : the SQP settings.
@@ -124,6 +129,7 @@ class LegSpec(NamedTuple):
     path: np.ndarray  # (n, 6) the replay's poses for this leg (the initial guess)
     learned: bool = False  # the replay held a learned constraint here (collision alone counts)
     cost: FeatureCost | None = None  # a cost linear in pipe features (TO+MaxEnt's reward)
+    outside: int = 0  # leading replay states with the pipe not through the ring (:func:`in_pipe`)
 
 
 def leg_constraints(part: LearnedPartition, scale: float | None) -> tuple[FeatureConstraint, ...]:
@@ -140,6 +146,22 @@ def leg_constraints(part: LearnedPartition, scale: float | None) -> tuple[Featur
 
 def _partition(task: LearnedTask, j: int, finish: bool) -> LearnedPartition:
     return task.finish if finish else task.partitions[j]
+
+
+RING_HOLE = CLAMP_RADIUS - CLAMP_TUBE  # m: the ring's inner radius
+
+
+def in_pipe(features: np.ndarray) -> np.ndarray:
+    """Which poses of raw tool features ``(n, >= 3)`` have the pipe through the ring: along the
+    pipe (progress in (0, 1)) with the clamp's centre inside the ring's hole."""
+    f = np.atleast_2d(features)
+    return (f[:, 0] > 0.0) & (f[:, 0] < 1.0) & (f[:, 2] < RING_HOLE)
+
+
+def _outside(features: np.ndarray) -> int:
+    """How many leading poses have the pipe not through the ring."""
+    inside = np.flatnonzero(in_pipe(features))
+    return int(inside[0]) if len(inside) else len(features)
 
 
 def leg_specs(task: LearnedTask, pred: Prediction, max_states: int = 0) -> list[LegSpec]:
@@ -163,10 +185,13 @@ def leg_specs(task: LearnedTask, pred: Prediction, max_states: int = 0) -> list[
                 cons = ()  # the replay never entered the band: plan it unconstrained
             else:
                 cut = int(inside[0]) + 1
-                specs.append(LegSpec("entry", path[cut], (), path[: cut + 1]))
-                path = path[cut:]
+                outside = _outside(feats[first : first + cut + 1])
+                specs.append(LegSpec("entry", path[cut], (), path[: cut + 1], outside=outside))
+                path, first = path[cut:], first + cut
         learned = part.columns.size > 0 and leg.band_scale is not None
-        spec = LegSpec("band" if cons else "goal", path[-1], cons, path, learned)
+        kind = "band" if cons else "goal"
+        outside = _outside(feats[first : first + len(path)])
+        spec = LegSpec(kind, path[-1], cons, path, learned, outside=outside)
         specs.extend(split_leg(spec, max_states))
     return specs
 
@@ -186,7 +211,7 @@ def split_leg(spec: LegSpec, max_states: int) -> list[LegSpec]:
     pieces = int(np.ceil((n - 1) / (max_states - 1)))
     cuts = np.linspace(0, n - 1, pieces + 1).round().astype(int)
     return [
-        LegSpec("band", spec.path[b], spec.constraints, spec.path[a : b + 1], spec.learned)
+        spec._replace(goal=spec.path[b], path=spec.path[a : b + 1])
         for a, b in zip(cuts[:-1], cuts[1:], strict=True)
     ]
 
@@ -252,9 +277,18 @@ def _initial(kin, world: PipeWorld, spec: LegSpec, q_start, cfg: PlanConfig, ini
         guess = _posture_line(kin, world, spec, q_start, cfg)
         if guess is not None:
             return guess
-    if init == "line" or (init == "band" and not spec.learned):
+    if init == "line":
         return None
-    q, ok = _track(kin, world, spec.path, q_start)
+    if init == "band" and not spec.learned:
+        return _outside_guess(kin, world, spec, q_start, cfg)
+    q = _tracked(kin, world, spec.path, q_start)
+    return None if q is None else _resample(q, waypoints(spec, cfg))
+
+
+def _tracked(kin, world: PipeWorld, path: np.ndarray, q_start) -> np.ndarray | None:
+    """IK along a replay path from ``q_start`` (:func:`_track`), with the poses IK missed
+    filled in from their tracked neighbours; None where it lost half the path."""
+    q, ok = _track(kin, world, path, q_start)
     ok[0] = True  # the leg's first pose is where the arm is
     q[0] = q_start
     if ok.mean() < 0.5:
@@ -263,7 +297,26 @@ def _initial(kin, world: PipeWorld, spec: LegSpec, q_start, cfg: PlanConfig, ini
     # neighbours: a guess the SQP repairs beats the straight line (measured: such legs failed
     # on the band from the line, and converged from the filled-in replay).
     idx = np.arange(len(q))
-    q = np.column_stack([np.interp(idx, idx[ok], q[ok, j]) for j in range(6)])
+    return np.column_stack([np.interp(idx, idx[ok], q[ok, j]) for j in range(6)])
+
+
+def _outside_guess(kin, world: PipeWorld, spec: LegSpec, q_start, cfg: PlanConfig):
+    """A free leg's guess: the replay while the pipe is not through the ring, then the straight
+    joint line to the goal's IK solution; None (the line throughout) for a leg that starts in
+    the pipe. The roadmap may show the way to the pipe, not along it (module docstring)."""
+    n = spec.outside
+    if n < 2:
+        return None
+    q = _tracked(kin, world, spec.path[:n], q_start)
+    if q is None:
+        return None
+    if n < len(spec.path):
+        p, u = split(spec.goal, world.weight)
+        res = solve_ik(kin, p, u, q[-1], restarts=0)
+        if not res.success[0]:
+            return None
+        lam = np.linspace(0.0, 1.0, len(spec.path) - n + 1)[1:, None]
+        q = np.vstack([q, (1 - lam) * q[-1] + lam * res.q[0]])
     return _resample(q, waypoints(spec, cfg))
 
 
@@ -274,11 +327,16 @@ def _same_guess(a: np.ndarray | None, b: np.ndarray | None) -> bool:
 def _plan_spec(
     spec: LegSpec, world, q_now, cfg: PlanConfig, scene, kin, last: bool, approach: bool
 ):
-    """One leg from ``q_now``: from ``cfg.init``'s guess, then (``cfg.retry``) the other's. An
+    """One leg from ``q_now``: from ``cfg.init``'s guess, then (``cfg.retry``, for a learned leg
+    or with ``init="replay"``) the line. An
     ``approach`` leg (free, before any band) starts from :func:`_posture_line` instead of the
     replay."""
     p, u = split(spec.goal, world.weight)
-    inits = (cfg.init, *(("line",) if cfg.retry and cfg.init != "line" else ()))
+    # The retry is for legs that hold a learned constraint, where the tracked replay and the
+    # line each won on some poses (measured). On free legs it doubled the cost of every failing
+    # baseline leg (multibend TO+BN-IRL: 16 s a pose, two SQP runs per failure).
+    again = cfg.retry and cfg.init != "line" and (spec.learned or cfg.init == "replay")
+    inits = (cfg.init, *(("line",) if again else ()))
     result, tried = None, []
     for init in inits:
         initial = _initial(kin, world, spec, q_now, cfg, init, approach)
@@ -322,9 +380,12 @@ def plan_specs(
     """
     t0 = time.perf_counter()
     plan = _plan_chain(specs, world, q0, cfg, scene, kin, False)
+    # The home branch is for band legs that must follow the pipe: without a band (BN-IRL, the
+    # baselines) there is nothing for it to rescue, and a failing chain would cost twice.
     has_approach = len(specs) > 1 and not specs[0].constraints
+    has_band = any(s.constraints for s in specs)
     failed_leg = any(not leg.result.success for leg in plan.legs)
-    if failed_leg and cfg.retry and has_approach:
+    if failed_leg and cfg.retry and has_approach and has_band:
         again = _plan_chain(specs, world, q0, cfg, scene, kin, True)
         if again.success:
             plan = again

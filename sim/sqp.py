@@ -22,7 +22,8 @@ through pytorch-kinematics by autograd, :mod:`cbnirl.sim.tool_features_torch`; d
 MuJoCo, :mod:`cbnirl.sim.collision_distance`), solve one QP in a box trust region, accept the
 step if the true improvement of the l1 merit ``cost + mu * sum(violations)`` is at least 0.25 of
 the model's (then the box grows x1.5) and shrink the box x0.1 otherwise; when the model promises
-no more improvement and constraints are still violated, multiply mu by 10, at most 5 times.
+no more improvement and constraints are still violated, multiply mu by 10, at most 5 times
+over the leg.
 
 The constraints are linearised as rows ``g(x) <= 0`` in :mod:`cbnirl.sim.sqp_rows`; they enter
 the QP as l1 penalties on slacks shared within groups of rows, :mod:`cbnirl.sim.sqp_qp` (which
@@ -181,19 +182,22 @@ def _convexify_and_step(ctx: Context, st: _State, solver: QPSolver) -> tuple[_St
 
 def _optimise(ctx: Context, st: _State, solver: QPSolver) -> _State:
     """The penalty loop: optimise for mu until the model stalls; raise mu while constraints
-    are violated (at most ``mu_increases`` times)."""
+    are violated, up to ``mu_init * mu_factor ** mu_increases`` over the whole leg (TrajOpt's
+    cap; the dense rounds resume at the mu they reached rather than raising it further, where
+    the QPs grow ill-conditioned and slow)."""
     cfg = ctx.config
-    for increase in range(cfg.mu_increases + 1):
+    mu_max = cfg.mu_init * cfg.mu_factor**cfg.mu_increases * (1 + 1e-9)
+    while True:
         stalled = False
         while not stalled and solver.solves < cfg.max_qp_solves:
             st, stalled = _convexify_and_step(ctx, st, solver)
         rows = evaluate_rows(ctx, st.q, st.points, jacobian=False)
         if _satisfied(_violations(rows, st.q), cfg) or solver.solves >= cfg.max_qp_solves:
-            break
-        if increase < cfg.mu_increases:
-            trust = max(st.trust, cfg.trust_min / cfg.shrink * 1.5)
-            st = st._replace(mu=st.mu * cfg.mu_factor, trust=trust)
-    return st
+            return st
+        if st.mu * cfg.mu_factor > mu_max:
+            return st
+        trust = max(st.trust, cfg.trust_min / cfg.shrink * 1.5)
+        st = st._replace(mu=st.mu * cfg.mu_factor, trust=trust)
 
 
 def dense_samples(q: np.ndarray, step: float) -> list[tuple[int, float]]:
@@ -328,7 +332,7 @@ def plan_leg(problem: LegProblem, config: SQPConfig = _DEFAULT_CONFIG) -> SQPRes
         q = np.tile(problem.q0, (problem.n_waypoints, 1))
     points = np.column_stack([np.arange(1, len(q)), np.zeros(len(q) - 1)])
     st = _State(q, points, config.mu_init, config.trust_init, 0)
-    solver = QPSolver(config.qp_eps)
+    solver = QPSolver(config.qp_eps, config.qp_max_iter)
     converged = dense_free = False
     if not reason:
         st, converged, dense_free = _optimise_dense(ctx, st, solver)

@@ -170,7 +170,7 @@ class SQPConfig:
     expand: float = 1.5
     mu_init: float = 10.0
     mu_factor: float = 10.0
-    mu_increases: int = 5
+    mu_increases: int = 5  # over the whole leg, dense rounds included (mu <= 10 * 10^5)
     tol: float = 1e-4  # goal (m, and axis components) and features (their units)
     collision_tol: float = 1e-3  # m: a millimetre inside the margin is still clear
     min_model_improve: float = 1e-6  # converged when the model promises less (absolute) ...
@@ -182,6 +182,10 @@ class SQPConfig:
     dense_step: float = 0.02  # rad of the largest joint motion between dense samples
     dense_rounds: int = 5  # times the dense check may add points and re-optimise
     qp_eps: float = 1e-8  # proxsuite's absolute tolerance
+    # proxsuite iterations per QP. Converging QPs took at most 247 (5 bend180 plans, 592
+    # QPs); near the penalty cap a QP can take 20,000 at ~2 s, and one failing leg with
+    # 200 such solves took 500 s. A QP that stops here counts as failed (the box shrinks).
+    qp_max_iter: int = 2000
     ik_restarts: int = 5  # for the default initial trajectory
 
 

@@ -15,6 +15,7 @@ from cbnirl.inference.arm_plan import (
     plan_far_end,
     plan_task,
     split_leg,
+    waypoints,
 )
 from cbnirl.inference.arm_problem import arm_problem_config
 from cbnirl.inference.fit import FitConfig
@@ -130,9 +131,10 @@ def test_split_leg_cuts_long_bands_on_replay_states(n: int) -> None:
     assert split_leg(band, 0) == [band]
 
 
-def test_band_init_uses_the_replay_only_where_a_learned_constraint_holds(task, start) -> None:
-    from cbnirl.inference.arm_plan import _initial
+def test_band_init_uses_the_replay_where_a_constraint_holds_or_out_of_the_pipe(task, start) -> None:
+    from cbnirl.inference.arm_plan import _initial, in_pipe
     from cbnirl.inference.pipe_replay import predict_pipe
+    from cbnirl.sim.ik import tool_forward
 
     world, q0 = start
     pred = predict_pipe(task, world, PredictConfig(roadmap=ROADMAP))
@@ -140,10 +142,34 @@ def test_band_init_uses_the_replay_only_where_a_learned_constraint_holds(task, s
     assert any(s.learned for s in specs)
     kin, cfg = ArmKinematics(), PlanConfig()
     for spec in specs:
-        free = spec._replace(learned=False)  # TrajOpt's straight line: no roadmap path
-        assert _initial(kin, world, free, q0, cfg, "band", False) is None
+        n = waypoints(spec, cfg)
+        # A free leg that starts in the pipe gets TrajOpt's straight line: no roadmap path.
+        inside = spec._replace(learned=False, outside=0)
+        assert _initial(kin, world, inside, q0, cfg, "band", False) is None
         guess = _initial(kin, world, spec, q0, cfg, "band", False)
         if spec.learned and guess is not None:
-            assert guess.shape == (min(max(len(spec.path), 8), 40), 6)
+            assert guess.shape == (n, 6)
             np.testing.assert_allclose(guess[0], q0)
         assert _initial(kin, world, spec, q0, cfg, "line", False) is None
+    # The first (approach) leg: the replay up to the pipe, then the line to the goal.
+    first = specs[0]._replace(learned=False)
+    assert first.outside >= 2
+    assert not in_pipe(world.features(first.path[: first.outside])).any()
+    guess = _initial(kin, world, first, q0, cfg, "band", False)
+    assert guess is not None and guess.shape == (waypoints(first, cfg), 6)
+    p, u = tool_forward(kin, guess[-1:])
+    goal_p, goal_u = split(first.goal, world.weight)
+    np.testing.assert_allclose(p.numpy()[0], goal_p, atol=2e-3)
+    assert abs(float(u.numpy()[0] @ goal_u)) > 0.99
+
+
+def test_in_pipe_is_the_pipe_through_the_ring() -> None:
+    from cbnirl.inference.arm_plan import RING_HOLE, _outside, in_pipe
+
+    rng = np.random.default_rng(3)
+    f = np.column_stack([rng.uniform(-0.5, 1.5, 200), rng.uniform(0, 1, 200),
+                         rng.uniform(0, 3 * RING_HOLE, 200)])  # fmt: skip
+    expected = (f[:, 0] > 0) & (f[:, 0] < 1) & (f[:, 2] < RING_HOLE)
+    np.testing.assert_array_equal(in_pipe(f), expected)
+    first = int(np.flatnonzero(expected)[0])
+    assert _outside(f) == first and _outside(f[~expected]) == int((~expected).sum())
