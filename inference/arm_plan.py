@@ -74,7 +74,8 @@ class PlanConfig:
         held exactly, a subgoal the replay put 2 mm from the pipe contradicts the margin
         (measured: most bend180 failures were such last legs).
     retry : a learned leg (or any leg, with ``init="replay"``) that fails from the replay is
-        planned again from the line.
+        planned again from the line; a task whose band leg still fails is planned again with
+        its approach on the home branch (:func:`plan_specs`).
     max_band_states : banded legs longer than this many replay states are planned in pieces
         (:func:`split_leg`; 0: never).
     sqp : the SQP settings.
@@ -372,20 +373,20 @@ def plan_specs(
     scene: ArmScene,
     kin: ArmKinematics,
 ) -> TaskPlan:
-    """Plan legs one after another from ``q0``; stop at the first that fails. If a leg fails and
-    ``cfg.retry``, plan them all again with the free legs before the first band started on the
-    home branch (:func:`_posture_line`): the arm configuration they end in decides whether the
-    band's legs can follow the pipe, and neither start wins everywhere (measured, 16 poses each:
+    """Plan legs one after another from ``q0``; stop at the first that fails. If a band leg fails
+    and ``cfg.retry``, plan them all again with the free legs before the first band started on
+    the home branch (:func:`_posture_line`): the arm configuration they end in decides whether
+    the band's legs can follow the pipe, and neither start wins everywhere (measured, 16 poses each:
     the home branch rescued 1 of 3 bend180 failures at seed 2 and caused 2 on bend90 at seed 3).
     """
     t0 = time.perf_counter()
     plan = _plan_chain(specs, world, q0, cfg, scene, kin, False)
-    # The home branch is for band legs that must follow the pipe: without a band (BN-IRL, the
-    # baselines) there is nothing for it to rescue, and a failing chain would cost twice.
+    # The home branch is for band legs that cannot follow the pipe from the arm configuration
+    # the approach left: after any other failure (and without a band: BN-IRL, the baselines)
+    # there is nothing for it to rescue, and a failing chain would cost twice.
     has_approach = len(specs) > 1 and not specs[0].constraints
-    has_band = any(s.constraints for s in specs)
-    failed_leg = any(not leg.result.success for leg in plan.legs)
-    if failed_leg and cfg.retry and has_approach and has_band:
+    band_failed = any(not leg.result.success and leg.kind == "band" for leg in plan.legs)
+    if band_failed and cfg.retry and has_approach:
         again = _plan_chain(specs, world, q0, cfg, scene, kin, True)
         if again.success:
             plan = again

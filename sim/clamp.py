@@ -4,7 +4,9 @@ The ring lies in the plane normal to its axis: ``CLAMP_SEGMENTS`` capsules on a 
 ``CLAMP_RADIUS`` (tube radius ``CLAMP_TUBE``), so a pipe of radius r passes through it with a
 clearance of ``CLAMP_RADIUS - CLAMP_TUBE - r`` (2 cm for the built-in pipes). The pipe is a
 chain of capsules along its centre line. :class:`ClampPipeScene` (the one mutable class of this
-scene) moves a free-floating clamp to tool poses and reports contacts.
+scene) moves a free-floating clamp to tool poses and reports contacts. :func:`free_tool_mjcf` and
+:class:`FreeToolScene` are what it shares with the screwdriver's scene
+(:class:`~cbnirl.sim.peg_scene.ShaftBoardScene`).
 """
 
 from __future__ import annotations
@@ -45,15 +47,34 @@ def pipe_geoms(pipe: Pipe) -> str:
     )
 
 
-def clamp_pipe_mjcf(pipe: Pipe) -> str:
-    """A scene with the pipe and a free-floating clamp (a free joint, not a mocap body: MuJoCo
-    filters contacts between bodies welded to the world, and mocap bodies count as such)."""
+def free_tool_mjcf(model: str, static: str, body: str, tool: str) -> str:
+    """A MuJoCo scene of static geoms and a free-floating tool.
+
+    The tool hangs on a free joint, not a mocap body: MuJoCo filters contacts between bodies
+    welded to the world, and mocap bodies count as such.
+
+    Parameters
+    ----------
+    model : str
+        The model's name.
+    static : str
+        The MJCF geoms fixed in the world (the obstacle).
+    body : str
+        The name of the tool's body.
+    tool : str
+        The tool's MJCF geoms, in its body's frame (z = the tool axis).
+    """
     return (
-        '<mujoco model="clamp_pipe"><worldbody>'
-        f"{pipe_geoms(pipe)}"
-        f'<body name="clamp"><freejoint/>{clamp_geoms()}</body>'
+        f'<mujoco model="{model}"><worldbody>'
+        f"{static}"
+        f'<body name="{body}"><freejoint/>{tool}</body>'
         "</worldbody></mujoco>"
     )
+
+
+def clamp_pipe_mjcf(pipe: Pipe) -> str:
+    """A scene with the pipe and a free-floating clamp (:func:`free_tool_mjcf`)."""
+    return free_tool_mjcf("clamp_pipe", pipe_geoms(pipe), "clamp", clamp_geoms())
 
 
 def axis_quat(axis: np.ndarray) -> np.ndarray:
@@ -69,16 +90,21 @@ def axis_quat(axis: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q)
 
 
-class ClampPipeScene:
-    """Collision checks of clamp poses (position, axis) against one pipe."""
+class FreeToolScene:
+    """Collision checks of a free-floating tool's poses (position, axis) against static geoms.
 
-    def __init__(self, pipe: Pipe) -> None:
-        self.pipe = pipe
-        self.model = mujoco.MjModel.from_xml_string(clamp_pipe_mjcf(pipe))
+    Parameters
+    ----------
+    mjcf : str
+        The scene (:func:`free_tool_mjcf`): the tool's free joint is its only one.
+    """
+
+    def __init__(self, mjcf: str) -> None:
+        self.model = mujoco.MjModel.from_xml_string(mjcf)
         self.data = mujoco.MjData(self.model)
 
     def in_collision(self, positions: np.ndarray, axes: np.ndarray) -> np.ndarray:
-        """``(n,)`` bool: does the clamp at each pose touch the pipe?"""
+        """``(n,)`` bool: does the tool at each pose (body origin, z axis) touch the obstacle?"""
         p = np.atleast_2d(np.asarray(positions, float))
         u = np.atleast_2d(np.asarray(axes, float))
         out = np.zeros(len(p), dtype=bool)
@@ -89,3 +115,11 @@ class ClampPipeScene:
             mujoco.mj_collision(self.model, self.data)
             out[i] = self.data.ncon > 0
         return out
+
+
+class ClampPipeScene(FreeToolScene):
+    """Collision checks of clamp poses (position, axis) against one pipe."""
+
+    def __init__(self, pipe: Pipe) -> None:
+        self.pipe = pipe
+        super().__init__(clamp_pipe_mjcf(pipe))

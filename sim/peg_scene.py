@@ -14,7 +14,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from cbnirl.sim.clamp import axis_quat
+from cbnirl.sim.clamp import FreeToolScene, free_tool_mjcf
 from cbnirl.sim.pegboard import Pegboard
 from cbnirl.sim.screwdriver import SHAFT_RADIUS, shaft_geom, shaft_segments
 
@@ -38,36 +38,21 @@ def board_geoms(board: Pegboard) -> str:
 
 
 def shaft_board_mjcf(board: Pegboard) -> str:
-    """A scene with the board and a free-floating shaft (a free joint, not a mocap body: MuJoCo
-    filters contacts between bodies welded to the world, and mocap bodies count as such)."""
-    return (
-        '<mujoco model="shaft_board"><worldbody>'
-        f"{board_geoms(board)}"
-        f'<body name="screwdriver"><freejoint/>{shaft_geom()}</body>'
-        "</worldbody></mujoco>"
-    )
+    """A scene with the board and a free-floating shaft
+    (:func:`~cbnirl.sim.clamp.free_tool_mjcf`)."""
+    return free_tool_mjcf("shaft_board", board_geoms(board), "screwdriver", shaft_geom())
 
 
-class ShaftBoardScene:
+class ShaftBoardScene(FreeToolScene):
     """Collision checks of screwdriver poses (tip, axis) against one pegboard."""
 
     def __init__(self, board: Pegboard) -> None:
         self.board = board
-        self.model = mujoco.MjModel.from_xml_string(shaft_board_mjcf(board))
-        self.data = mujoco.MjData(self.model)
+        super().__init__(shaft_board_mjcf(board))
 
     def in_collision(self, tips: np.ndarray, axes: np.ndarray) -> np.ndarray:
         """``(n,)`` bool: does the shaft at each pose touch the board?"""
-        p = np.atleast_2d(np.asarray(tips, float))
-        u = np.atleast_2d(np.asarray(axes, float))
-        out = np.zeros(len(p), dtype=bool)
-        for i in range(len(p)):
-            self.data.qpos[:3] = p[i]
-            self.data.qpos[3:7] = axis_quat(u[i])
-            mujoco.mj_kinematics(self.model, self.data)
-            mujoco.mj_collision(self.model, self.data)
-            out[i] = self.data.ncon > 0
-        return out
+        return super().in_collision(tips, axes)
 
 
 def shaft_board_distance(board: Pegboard, tips: np.ndarray, axes: np.ndarray) -> np.ndarray:

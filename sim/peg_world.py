@@ -18,16 +18,17 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, partial
 from typing import Any
 
 import numpy as np
 
 from cbnirl.sim.pegboard import Pegboard, PegboardError, pegboard_from_dict
-from cbnirl.sim.pipe_world import TOOL_FEATURES, tangents
-from cbnirl.sim.pipes import Pipe, pipe_features
+from cbnirl.sim.pipe_world import TOOL_FEATURES
+from cbnirl.sim.pipes import Pipe
 from cbnirl.sim.tool_roadmap import ToolRoadmapConfig
-from cbnirl.sim.tool_space import ORIENTATION_WEIGHT, axis_angle, embed, interpolate, split
+from cbnirl.sim.tool_space import ORIENTATION_WEIGHT, axis_angle, embed
+from cbnirl.sim.tool_world import ToolWorld, world_fields, world_start
 
 # The insertion starts 10 cm above the top surface: the co-axial stretch must be a fair share of
 # the demonstration (at least a quarter of its feature windows, ProblemConfig.min_fraction) for
@@ -80,9 +81,16 @@ def default_start(board: Pegboard, weight: float = ORIENTATION_WEIGHT) -> np.nda
 
 
 @dataclass(frozen=True, eq=False)
-class PegWorld:
+class PegWorld(ToolWorld):
     """A pegboard (its ``target`` hole is the task's), the tool's start pose ``(6,)`` and the
-    orientation weight of the pose space."""
+    orientation weight of the pose space.
+
+    The tangents (all ``-normal``: into the board), the start's tip (``start_position``), the
+    opening above the hole and the pose at the insertion depth (``goal``), the contact checks
+    (every :data:`EDGE_STEP` of the pose metric along a move), the features (with
+    :meth:`geometry_features`) and ``to_dict`` are
+    :class:`~cbnirl.sim.tool_world.ToolWorld`'s.
+    """
 
     board: Pegboard
     start: np.ndarray
@@ -95,31 +103,14 @@ class PegWorld:
     # world's. ``to_dict`` says "peg".
     kind = "pipe"
     feature_names = TOOL_FEATURES
+    edge_step = EDGE_STEP
+    json_type = "peg"
+    json_part = "board"
 
     @cached_property
     def pipe(self) -> Pipe:
         """The target hole's axis as a straight pipe of the hole's half-side."""
         return Pipe(hole_line(self.board), 0.5 * self.board.hole_size, self.name, self.source)
-
-    @cached_property
-    def tangents(self) -> np.ndarray:
-        """Unit tangent at every centre-line point (all ``-normal``: into the board)."""
-        return tangents(self.pipe.centerline)
-
-    @property
-    def start_position(self) -> np.ndarray:
-        """The start's tip position ``s_0``."""
-        return split(self.start, self.weight)[0]
-
-    @cached_property
-    def opening(self) -> np.ndarray:
-        """The pose where the insertion starts: above the hole, on its axis ``(6,)``."""
-        return embed(self.pipe.centerline[0], self.tangents[0], self.weight)
-
-    @cached_property
-    def goal(self) -> np.ndarray:
-        """The pose at the insertion depth, on the hole's axis ``(6,)``."""
-        return embed(self.pipe.centerline[-1], self.tangents[-1], self.weight)
 
     @cached_property
     def guidance(self) -> np.ndarray:
@@ -135,64 +126,19 @@ class PegWorld:
 
         return ShaftBoardScene(self.board)
 
-    def in_collision(self, states: np.ndarray) -> np.ndarray:
-        """``(n,)`` bool: does the shaft at each pose touch the board (MuJoCo contacts)?"""
-        p, u = split(np.atleast_2d(states), self.weight)
-        return self.scene.in_collision(p, u)
+    def geometry_features(self, positions: np.ndarray, axes: np.ndarray) -> np.ndarray:
+        """``(n, 4)`` pipe features of the hole's axis, with the relative orientation directed.
 
-    def blocked(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """``(n,)`` bool: does the shaft touch the board strictly between poses ``a`` and ``b``?
-
-        Checked every ``EDGE_STEP`` of the pose metric along the interpolation.
+        The relative orientation is the angle between the tool axis and the hole's axis, in
+        [0, pi]: unlike the symmetric ring, a screwdriver held upside down is not aligned.
         """
-        a, b = np.atleast_2d(a), np.atleast_2d(b)
-        if len(a) == 0:
-            return np.zeros(0, dtype=bool)
-        n = int(np.ceil(np.max(np.linalg.norm(b - a, axis=1)) / EDGE_STEP))
-        if n <= 1:
-            return np.zeros(len(a), dtype=bool)
-        mid = interpolate(a, b, n - 1, self.weight)
-        return self.in_collision(mid.reshape(-1, 6)).reshape(len(a), -1).any(axis=1)
-
-    def features(self, states: np.ndarray, collision: np.ndarray | None = None) -> np.ndarray:
-        """``(n, 5)`` features of poses: the pipe features of the hole's axis and collision.
-
-        The relative orientation is directed (the angle between the tool axis and the hole's
-        axis, in [0, pi]): unlike the symmetric ring, a screwdriver held upside down is not
-        aligned. ``collision`` (optional, ``(n,)`` bool) reuses known collision flags.
-        """
-        p, u = split(np.atleast_2d(states), self.weight)
-        geo = pipe_features(self.pipe, p, u, self.start_position)
-        geo[:, 3] = axis_angle(u, self.tangents[0])
-        hit = self.scene.in_collision(p, u) if collision is None else np.asarray(collision)
-        return np.column_stack([geo, hit.astype(float)])
+        geo = super().geometry_features(positions, axes)
+        geo[:, 3] = axis_angle(axes, self.tangents[0])
+        return geo
 
     def tip_depth(self, tips: np.ndarray) -> np.ndarray:
         """How far below the target hole's mouth (the top surface) each tip is (m), ``(n,)``."""
         return (self.board.hole_top() - np.atleast_2d(tips)) @ self.board.normal
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON form, readable by :func:`peg_world_from_dict`."""
-        p, u = split(self.start, self.weight)
-        return {
-            "type": "peg",
-            "name": self.name,
-            "board": self.board.to_dict(),
-            "start": [*p.tolist(), *u.tolist()],
-            "orientation_weight": self.weight,
-        }
-
-
-def _start(value: Any, weight: float, source: str) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        arr = np.zeros(0)
-    if arr.shape != (6,) or not np.isfinite(arr).all() or np.linalg.norm(arr[3:]) < 1e-9:
-        raise PegboardError(
-            source, "start", f"expected [x, y, z, ux, uy, uz] with a non-zero axis, got {value!r}"
-        )
-    return embed(arr[:3], arr[3:], weight)
 
 
 def peg_world(
@@ -200,18 +146,11 @@ def peg_world(
 ) -> PegWorld:
     """The insertion world of ``board``; ``start`` ``[x, y, z, ux, uy, uz]`` (tip, axis) or the
     default (:func:`default_start`)."""
-    ok = not isinstance(weight, bool) and isinstance(weight, int | float)
-    if not (ok and math.isfinite(weight) and weight > 0):
-        raise PegboardError(
-            board.source, "orientation_weight", f"expected a finite number > 0, got {weight!r}"
-        )
-    s = default_start(board, weight) if start is None else _start(start, weight, board.source)
+    s = world_start(start, weight, partial(default_start, board), board.source, PegboardError)
     return PegWorld(board, s, float(weight), board.name, board.source)
 
 
 def peg_world_from_dict(data: dict[str, Any], source: str = "<dict>") -> PegWorld:
     """Read :meth:`PegWorld.to_dict` back."""
-    if not isinstance(data, dict) or data.get("type") != "peg" or "board" not in data:
-        raise PegboardError(source, "type", "expected a peg world {'type': 'peg', 'board': ...}")
-    board = pegboard_from_dict(data["board"], source)
-    return peg_world(board, data.get("start"), data.get("orientation_weight", ORIENTATION_WEIGHT))
+    board, start, weight = world_fields(data, source, PegWorld, PegboardError)
+    return peg_world(pegboard_from_dict(board, source), start, weight)

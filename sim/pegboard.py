@@ -16,7 +16,6 @@ runs along the normal, and inserting goes down it, along ``-normal``. JSON::
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from cbnirl.sim.errors import InputError
-from cbnirl.sim.pipes import TABLE_CLEARANCE, TABLE_TOP
+from cbnirl.sim.pipes import TABLE_CLEARANCE, TABLE_TOP, read_json_file
 from cbnirl.sim.screwdriver import SHAFT_RADIUS
 
 WIDTH, HEIGHT, THICKNESS = 0.30, 0.20, 0.02
@@ -268,14 +267,7 @@ def pegboard_from_dict(data: Any, source: str = "<dict>") -> Pegboard:
 
 def read_pegboard_file(path: str | Path) -> Pegboard:
     """Read and validate a pegboard JSON file."""
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise PegboardError(str(path), "<file>", "no such file") from None
-    except json.JSONDecodeError as exc:
-        raise PegboardError(str(path), "<file>", f"not valid JSON ({exc})") from None
-    return pegboard_from_dict(data, str(path))
+    return pegboard_from_dict(read_json_file(path, PegboardError), str(Path(path)))
 
 
 def tilted_normal(tilt: float, azimuth: float) -> np.ndarray:

@@ -9,16 +9,16 @@ the far end (the goal) without touching the pipe.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, partial
 from typing import Any
 
 import numpy as np
 
 from cbnirl.sim.errors import PipeError
-from cbnirl.sim.pipes import PIPE_FEATURES, Pipe, load_pipe, pipe_features, pipe_from_dict
-from cbnirl.sim.tool_space import ORIENTATION_WEIGHT, embed, interpolate, split, unit
+from cbnirl.sim.pipes import PIPE_FEATURES, Pipe, load_pipe, pipe_from_dict
+from cbnirl.sim.tool_space import ORIENTATION_WEIGHT, embed, split, unit
+from cbnirl.sim.tool_world import ToolWorld, tangents, world_fields, world_start
 
 TOOL_FEATURES = (*PIPE_FEATURES, "collision")
 # The default start sits beside the pipe, past its opening, with the clamp turned across it:
@@ -46,13 +46,6 @@ MIN_SIDE = 0.02  # m: a start closer than this to the pipe's axis line approache
 MIN_APPROACH_HEIGHT = 0.1  # m above the table top: the ring (6.6 cm outer radius) stays clear
 
 
-def tangents(line: np.ndarray) -> np.ndarray:
-    """Unit tangent ``(n, 3)`` at every centre-line point (mean of the adjacent segments)."""
-    seg = unit(np.diff(line, axis=0))
-    out = np.vstack([seg[:1], seg[:-1] + seg[1:], seg[-1:]])
-    return unit(out)
-
-
 def side_direction(t: np.ndarray) -> np.ndarray:
     """A unit vector normal to ``t``, as close to +z as possible (else to +x)."""
     ref = np.array([0.0, 0.0, 1.0]) if abs(t[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
@@ -69,8 +62,13 @@ def default_start(pipe: Pipe, weight: float = ORIENTATION_WEIGHT) -> np.ndarray:
 
 
 @dataclass(frozen=True, eq=False)
-class PipeWorld:
-    """A pipe, the clamp's start pose ``(6,)`` and the orientation weight of the pose space."""
+class PipeWorld(ToolWorld):
+    """A pipe, the clamp's start pose ``(6,)`` and the orientation weight of the pose space.
+
+    The tangents, the start's clamp centre (``start_position``), the opening and the far end
+    (``goal``), the features, the contact checks and ``to_dict`` are
+    :class:`~cbnirl.sim.tool_world.ToolWorld`'s.
+    """
 
     pipe: Pipe
     start: np.ndarray
@@ -80,26 +78,9 @@ class PipeWorld:
 
     kind = "pipe"
     feature_names = TOOL_FEATURES
-
-    @cached_property
-    def tangents(self) -> np.ndarray:
-        """Unit tangent at every centre-line point."""
-        return tangents(self.pipe.centerline)
-
-    @property
-    def start_position(self) -> np.ndarray:
-        """The start's clamp centre ``s_0``."""
-        return split(self.start, self.weight)[0]
-
-    @cached_property
-    def opening(self) -> np.ndarray:
-        """The pose at the opening, aligned with the pipe ``(6,)``."""
-        return embed(self.pipe.centerline[0], self.tangents[0], self.weight)
-
-    @cached_property
-    def goal(self) -> np.ndarray:
-        """The pose at the far end, aligned with the pipe ``(6,)``."""
-        return embed(self.pipe.centerline[-1], self.tangents[-1], self.weight)
+    edge_step = EDGE_STEP
+    json_type = "pipe"
+    json_part = "pipe"
 
     @cached_property
     def approach(self) -> np.ndarray:
@@ -156,80 +137,20 @@ class PipeWorld:
 
         return ClampPipeScene(self.pipe)
 
-    def in_collision(self, states: np.ndarray) -> np.ndarray:
-        """``(n,)`` bool: does the clamp at each pose touch the pipe (MuJoCo contacts)?"""
-        p, u = split(np.atleast_2d(states), self.weight)
-        return self.scene.in_collision(p, u)
-
-    def blocked(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """``(n,)`` bool: does the clamp touch the pipe strictly between poses ``a`` and ``b``?
-
-        Checked on a dense interpolation (every ``EDGE_STEP`` of position or its equivalent in
-        axis angle), not only at the ends.
-        """
-        a, b = np.atleast_2d(a), np.atleast_2d(b)
-        if len(a) == 0:
-            return np.zeros(0, dtype=bool)
-        n = int(np.ceil(np.max(np.linalg.norm(b - a, axis=1)) / EDGE_STEP))
-        if n <= 1:
-            return np.zeros(len(a), dtype=bool)
-        mid = interpolate(a, b, n - 1, self.weight)
-        return self.in_collision(mid.reshape(-1, 6)).reshape(len(a), -1).any(axis=1)
-
-    def features(self, states: np.ndarray, collision: np.ndarray | None = None) -> np.ndarray:
-        """``(n, 5)`` features of poses: the pipe features and collision (0/1).
-
-        ``collision`` (optional, ``(n,)`` bool) reuses known collision flags.
-        """
-        p, u = split(np.atleast_2d(states), self.weight)
-        geo = pipe_features(self.pipe, p, u, self.start_position)
-        hit = self.scene.in_collision(p, u) if collision is None else np.asarray(collision)
-        hit = hit.astype(float)
-        return np.column_stack([geo, hit])
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON form, readable by :func:`pipe_world_from_dict`."""
-        p, u = split(self.start, self.weight)
-        return {
-            "type": "pipe",
-            "name": self.name,
-            "pipe": self.pipe.to_dict(),
-            "start": [*p.tolist(), *u.tolist()],
-            "orientation_weight": self.weight,
-        }
-
-
-def _start(value: Any, weight: float, source: str) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        arr = np.zeros(0)
-    if arr.shape != (6,) or not np.isfinite(arr).all() or np.linalg.norm(arr[3:]) < 1e-9:
-        raise PipeError(
-            source, "start", f"expected [x, y, z, ux, uy, uz] with a non-zero axis, got {value!r}"
-        )
-    return embed(arr[:3], arr[3:], weight)
-
 
 def pipe_world(
     pipe: Pipe, start: np.ndarray | None = None, weight: float = ORIENTATION_WEIGHT
 ) -> PipeWorld:
     """The clamp-passing world of ``pipe``; ``start`` ``[x, y, z, ux, uy, uz]`` or the default."""
-    ok = isinstance(weight, int | float) and math.isfinite(weight) and weight > 0
-    if not ok:
-        raise PipeError(
-            pipe.source, "orientation_weight", f"expected a finite number > 0, got {weight!r}"
-        )
-    s = default_start(pipe, weight) if start is None else _start(start, weight, pipe.source)
+    default = partial(default_start, pipe)
+    s = world_start(start, weight, default, pipe.source, PipeError, allow_bool=True)
     return PipeWorld(pipe, s, float(weight), pipe.name, pipe.source)
 
 
 def pipe_world_from_dict(data: dict[str, Any], source: str = "<dict>") -> PipeWorld:
     """Read :meth:`PipeWorld.to_dict` back."""
-    if not isinstance(data, dict) or data.get("type") != "pipe" or "pipe" not in data:
-        raise PipeError(source, "type", "expected a pipe world {'type': 'pipe', 'pipe': ...}")
-    pipe = pipe_from_dict(data["pipe"], source)
-    return pipe_world(pipe, data.get("start"), data.get("orientation_weight", ORIENTATION_WEIGHT))
+    pipe, start, weight = world_fields(data, source, PipeWorld, PipeError)
+    return pipe_world(pipe_from_dict(pipe, source), start, weight)
 
 
 def load_pipe_world(spec: str, start: np.ndarray | None = None) -> PipeWorld:

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from cbnirl.sim.errors import PipeError
+from cbnirl.sim.errors import InputError, PipeError
 from cbnirl.sim.geometry import nearest_on_segments, polyline_segments
 from cbnirl.sim.ur5e import UR5E_DH
 
@@ -118,16 +118,33 @@ def pipe_from_dict(data: Any, source: str = "<dict>") -> Pipe:
     return Pipe(line, radius, str(data.get("name", Path(source).stem)), source)
 
 
-def read_pipe_file(path: str | Path) -> Pipe:
-    """Read and validate a pipe JSON file."""
+def read_json_file(path: str | Path, error: type[InputError]) -> Any:
+    """The JSON content of a pipe or pegboard file, not yet validated.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The file.
+    error : type[InputError]
+        The error class of what the file holds (:class:`PipeError`, ``PegboardError``).
+
+    Raises
+    ------
+    InputError
+        Of class ``error``, on field ``"<file>"``: no such file, or not valid JSON.
+    """
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
+        return json.loads(path.read_text())
     except FileNotFoundError:
-        raise PipeError(str(path), "<file>", "no such file") from None
+        raise error(str(path), "<file>", "no such file") from None
     except json.JSONDecodeError as exc:
-        raise PipeError(str(path), "<file>", f"not valid JSON ({exc})") from None
-    return pipe_from_dict(data, str(path))
+        raise error(str(path), "<file>", f"not valid JSON ({exc})") from None
+
+
+def read_pipe_file(path: str | Path) -> Pipe:
+    """Read and validate a pipe JSON file."""
+    return pipe_from_dict(read_json_file(path, PipeError), str(Path(path)))
 
 
 def _slerp(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:

@@ -3,42 +3,22 @@ subprocess), checking the files they promise and that a rerun resumes instead of
 
 from __future__ import annotations
 
-import csv
 import json
-import subprocess
-import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
 TINY_FIT = ["--chains", "1", "--warmup", "20", "--samples", "40", "--no-progress"]
 
 
-def _run(script: str, args: list[str], timeout: int = 600) -> subprocess.CompletedProcess:
-    proc = subprocess.run(
-        [sys.executable, str(ROOT / "paper_repro" / script), *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        cwd=ROOT,
-    )
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return proc
-
-
-def _rows(path: Path) -> list[dict[str, str]]:
-    with path.open() as fh:
-        return list(csv.DictReader(fh))
-
-
-def test_fig4_left_smoke(tmp_path: Path) -> None:
+def test_fig4_left_smoke(tmp_path: Path, run_script: Callable, csv_rows: Callable) -> None:
     out, res = tmp_path / "runs", tmp_path / "results"
     args = ["--etas", "0.1", "1", "--methods", "cbnirl", "bnirl", "maxent", "--seeds", "1",
             "--n-states", "2500", "--out", str(out), "--results", str(res), "--workers", "1",
             *TINY_FIT]  # fmt: skip
-    _run("fig4_left.py", args)
-    rows = _rows(res / "fig4_left.csv")
+    run_script("fig4_left.py", args)
+    rows = csv_rows(res / "fig4_left.csv")
     assert {(r["method"], r["eta"]) for r in rows} == {
         ("cbnirl", "0.1"),
         ("cbnirl", "1.0"),
@@ -50,27 +30,27 @@ def test_fig4_left_smoke(tmp_path: Path) -> None:
     assert (res / "fig4_left.png").stat().st_size > 10_000
     summary = json.loads((res / "fig4_left.json").read_text())
     assert summary["sweep"]["done"] == 5 and summary["provenance"]["versions"]
-    again = _run("fig4_left.py", args)  # resumes: every task skipped
+    again = run_script("fig4_left.py", args)  # resumes: every task skipped
     assert json.loads((res / "fig4_left.json").read_text())["sweep"]["skipped"] == 5, again.stdout
 
 
-def test_fig4_right_smoke(tmp_path: Path) -> None:
+def test_fig4_right_smoke(tmp_path: Path, run_script: Callable, csv_rows: Callable) -> None:
     out, res = tmp_path / "runs", tmp_path / "results"
     args = ["--passages", "3", "--etas", "0.1", "--n-states", "2000", "--out", str(out),
             "--results", str(res), "--workers", "1", *TINY_FIT]  # fmt: skip
-    _run("fig4_right.py", args)
-    rows = _rows(res / "fig4_right.csv")
+    run_script("fig4_right.py", args)
+    rows = csv_rows(res / "fig4_right.csv")
     assert {r["method"] for r in rows} == {"cbnirl", "bnirl"}
     assert all(r["passages"] == "3" for r in rows)
     assert (res / "fig4_right.png").stat().st_size > 10_000
     assert len(list((out / "passages" / "tasks").glob("*.json"))) == 3
 
 
-def test_fig3_smoke(tmp_path: Path) -> None:
+def test_fig3_smoke(tmp_path: Path, run_script: Callable) -> None:
     out, res = tmp_path / "runs", tmp_path / "results"
     args = ["--n-states", "2500", "--out", str(out), "--results", str(res), "--workers", "1",
             *TINY_FIT]  # fmt: skip
-    proc = _run("fig3.py", args)
+    proc = run_script("fig3.py", args)
     summary = json.loads(proc.stdout.strip().splitlines()[-1])
     assert set(summary) == {"semicircle_bnirl", "semicircle_cbnirl", "passage_bnirl",
                             "passage_cbnirl"}  # fmt: skip
@@ -78,11 +58,11 @@ def test_fig3_smoke(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-def test_fig4_left_on_local_ray(tmp_path: Path) -> None:
+def test_fig4_left_on_local_ray(tmp_path: Path, run_script: Callable, csv_rows: Callable) -> None:
     """The same script through the Ray executor (a local Ray with 2 CPUs)."""
     out, res = tmp_path / "runs", tmp_path / "results"
     args = ["--etas", "0.1", "--methods", "cbnirl", "bnirl", "--seeds", "1", "--n-states", "2500",
             "--out", str(out), "--results", str(res), "--executor", "ray", "--workers", "2",
             *TINY_FIT]  # fmt: skip
-    _run("fig4_left.py", args)
-    assert len(_rows(res / "fig4_left.csv")) == 2
+    run_script("fig4_left.py", args)
+    assert len(csv_rows(res / "fig4_left.csv")) == 2

@@ -4,10 +4,10 @@ again."""
 
 from __future__ import annotations
 
-import csv
 import json
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -17,30 +17,13 @@ TINY_FIT = ["--n-states", "2000", "--chains", "1", "--warmup", "20", "--samples"
             "--workers", "1", "--no-progress"]  # fmt: skip
 
 
-def _run(args: list[str], timeout: int = 600) -> subprocess.CompletedProcess:
-    proc = subprocess.run(
-        [sys.executable, str(ROOT / "paper_repro" / "table1.py"), *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        cwd=ROOT,
-    )
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return proc
-
-
-def _rows(path: Path) -> list[dict[str, str]]:
-    with path.open() as fh:
-        return list(csv.DictReader(fh))
-
-
-def test_table1_smoke(tmp_path: Path) -> None:
+def test_table1_smoke(tmp_path: Path, run_script: Callable, csv_rows: Callable) -> None:
     out, res = tmp_path / "runs", tmp_path / "results"
     args = ["--n-poses", "1", "--pipes", "straight", "--methods", "human", "cbnirl", "dijkstra",
             "--etas", "0.001", "--chunk", "1", "--no-filmstrip", "--out", str(out),
             "--results", str(res), *TINY_FIT]  # fmt: skip
-    _run(args)
-    rows = _rows(res / "table1.csv")
+    run_script("table1.py", args)
+    rows = csv_rows(res / "table1.csv")
     assert [r["method"] for r in rows] == ["TO+Human", "TO+CBN-IRL", "Dijkstra"]
     assert all(r["straight_n"] == "1" and r["straight"] in ("0/1", "1/1") for r in rows)
     assert rows[1]["subgoals"] and int(rows[1]["subgoals"]) >= 1
@@ -51,7 +34,7 @@ def test_table1_smoke(tmp_path: Path) -> None:
     assert "| TO+CBN-IRL | 0.001 |" in (res / "table1.md").read_text()
     assert (res / "table1.png").stat().st_size > 10_000
     assert (out / "fits" / "runs" / "cbnirl_eta=0.001" / "mode.json").is_file()
-    _run(args)  # resumes: every fit and plan skipped
+    run_script("table1.py", args)  # resumes: every fit and plan skipped
     assert json.loads((res / "table1.json").read_text())["sweep"]["skipped"] == 3
 
 
@@ -66,14 +49,16 @@ def test_table1_rejects_an_unknown_method(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-def test_table1_every_row_and_the_filmstrip(tmp_path: Path) -> None:
+def test_table1_every_row_and_the_filmstrip(
+    tmp_path: Path, run_script: Callable, csv_rows: Callable
+) -> None:
     """Every method (MaxEnt and BN-IRL too) on two pipes, chunks of 2 poses, the filmstrip."""
     out, res = tmp_path / "runs", tmp_path / "results"
     args = ["--n-poses", "3", "--pipes", "straight", "bend90", "--etas", "0.001", "--chunk", "2",
             "--maxent-iterations", "20", "--out", str(out), "--results", str(res),
             *TINY_FIT]  # fmt: skip
-    _run(args, timeout=1800)
-    rows = _rows(res / "table1.csv")
+    run_script("table1.py", args, timeout=1800)
+    rows = csv_rows(res / "table1.csv")
     labels = ["TO+Human", "TO+MaxEnt", "TO+BN-IRL", "TO+CBN-IRL", "Dijkstra"]
     assert [r["method"] for r in rows] == labels
     assert all(r["bend90_n"] == "3" for r in rows)
