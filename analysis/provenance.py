@@ -23,8 +23,15 @@ def package_versions(names: tuple[str, ...] = PACKAGES) -> dict[str, str | None]
     return out
 
 
+# Where results are written: a rerun that rewrites a committed summary does not change the code
+# that made it, so these do not count as modifications (else every republished summary says
+# "-dirty").
+OUTPUT_FOLDERS = ("paper_repro/results", "benchmarks/results")
+
+
 def git_commit() -> str | None:
-    """The commit of the source tree this package runs from (``-dirty`` if modified), if any."""
+    """The commit of the source tree this package runs from (``-dirty`` if modified outside
+    :data:`OUTPUT_FOLDERS`), if any."""
     here = Path(__file__).resolve().parent
     try:
         commit = subprocess.run(
@@ -33,7 +40,15 @@ def git_commit() -> str | None:
         if commit.returncode != 0:
             return None
         dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
+            [
+                "git",
+                "status",
+                "--porcelain",
+                "--untracked-files=no",
+                "--",
+                ":(top)",
+                *(f":(top,exclude){folder}" for folder in OUTPUT_FOLDERS),
+            ],  # fmt: skip
             cwd=here,
             capture_output=True,
             text=True,
