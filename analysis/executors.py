@@ -101,9 +101,12 @@ def limit_threads(threads: int) -> None:
         torch.set_num_threads(threads)
 
 
-def run_local(jobs: Sequence[Job], workers: int, on_outcome: OnOutcome) -> None:
+def run_local(
+    jobs: Sequence[Job], workers: int, on_outcome: OnOutcome, share_threads: bool = True
+) -> None:
     """Run the tasks in a pool of ``workers`` fresh ("spawn") processes, each with its share
-    of the CPUs' threads (:func:`limit_threads`).
+    of the CPUs' threads (:func:`limit_threads`; ``share_threads=False``: the libraries'
+    defaults, a reference for ``benchmarks/bench_sweep_threads.py``).
 
     Spawned, not forked: a parent that imported JAX (threads, locks) can deadlock its forked
     children. A worker that dies (segfault, out of memory) breaks the pool: every task still
@@ -111,9 +114,8 @@ def run_local(jobs: Sequence[Job], workers: int, on_outcome: OnOutcome) -> None:
     """
     ctx = multiprocessing.get_context("spawn")
     n = min(workers, len(jobs)) or 1
-    pool = ProcessPoolExecutor(
-        max_workers=n, mp_context=ctx, initializer=limit_threads, initargs=(worker_threads(n),)
-    )
+    init = {"initializer": limit_threads, "initargs": (worker_threads(n),)} if share_threads else {}
+    pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx, **init)
     try:
         futures: dict[Future, str] = {pool.submit(execute, fn, kw): key for key, fn, kw in jobs}
         pending = set(futures)

@@ -73,8 +73,8 @@ class PlanConfig:
         states, neighbours up to 4 cm apart), so its pose is known only to about a centimetre;
         held exactly, a subgoal the replay put 2 mm from the pipe contradicts the margin
         (measured: most bend180 failures were such last legs).
-    retry : a learned leg (or any leg, with ``init="replay"``) that fails from the replay is
-        planned again from the line; a task whose band leg still fails is planned again with
+    retry : a leg that fails is planned again from other guesses (:func:`guesses`: learned
+        legs and the first leg), and a task whose band leg still fails is planned again with
         its approach on the home branch (:func:`plan_specs`).
     max_band_states : banded legs longer than this many replay states are planned in pieces
         (:func:`split_leg`; 0: never).
@@ -280,6 +280,8 @@ def _initial(kin, world: PipeWorld, spec: LegSpec, q_start, cfg: PlanConfig, ini
             return guess
     if init == "line":
         return None
+    if init == "home":
+        return _posture_line(kin, world, spec, q_start, cfg)
     if init == "band" and not spec.learned:
         return _outside_guess(kin, world, spec, q_start, cfg)
     q = _tracked(kin, world, spec.path, q_start)
@@ -325,19 +327,35 @@ def _same_guess(a: np.ndarray | None, b: np.ndarray | None) -> bool:
     return (a is None and b is None) or (a is not None and b is not None and np.array_equal(a, b))
 
 
+def guesses(spec: LegSpec, cfg: PlanConfig, first: bool) -> tuple[str, ...]:
+    """The initial guesses a leg is planned from, in turn, until one succeeds: ``cfg.init``'s;
+    with ``cfg.retry``, then the line for a learned leg (or with ``init="replay"``), and the
+    line and the home branch (:func:`_posture_line`) for the ``first`` leg, the one from the
+    initial pose.
+
+    The retry of learned legs: the tracked replay and the line each won on some poses. The
+    first leg's: from a random initial pose beside or below the pipe, the replay up to the pipe,
+    the line and the home branch each were the one that converged on some bend180 poses (seed
+    0: poses 4 and 5 of 100, one each). Other free legs are planned once: a retry there doubled
+    the cost of every failing baseline leg (multibend TO+BN-IRL: 16 s a pose).
+    """
+    out = [cfg.init]
+    if cfg.retry and cfg.init != "line" and (spec.learned or cfg.init == "replay" or first):
+        out.append("line")
+    if cfg.retry and first:
+        out.append("home")
+    return tuple(out)
+
+
 def _plan_spec(
-    spec: LegSpec, world, q_now, cfg: PlanConfig, scene, kin, last: bool, approach: bool
-):
-    """One leg from ``q_now``: from ``cfg.init``'s guess, then (``cfg.retry``, for a learned leg
-    or with ``init="replay"``) the line. An
+    spec: LegSpec, world, q_now, cfg: PlanConfig, scene, kin, last: bool, approach: bool,
+    first: bool = False,
+):  # fmt: skip
+    """One leg from ``q_now``, from each of :func:`guesses` in turn until one converges. An
     ``approach`` leg (free, before any band) starts from :func:`_posture_line` instead of the
     replay."""
     p, u = split(spec.goal, world.weight)
-    # The retry is for legs that hold a learned constraint, where the tracked replay and the
-    # line each won on some poses (measured). On free legs it doubled the cost of every failing
-    # baseline leg (multibend TO+BN-IRL: 16 s a pose, two SQP runs per failure).
-    again = cfg.retry and cfg.init != "line" and (spec.learned or cfg.init == "replay")
-    inits = (cfg.init, *(("line",) if again else ()))
+    inits = guesses(spec, cfg, first)
     result, tried = None, []
     for init in inits:
         initial = _initial(kin, world, spec, q_now, cfg, init, approach)
@@ -399,7 +417,7 @@ def _plan_chain(specs, world, q0, cfg: PlanConfig, scene, kin, home_branch: bool
     for i, spec in enumerate(specs):
         last = i == len(specs) - 1
         approach = home_branch and not last and not any(s.constraints for s in specs[: i + 1])
-        result = _plan_spec(spec, world, q_now, cfg, scene, kin, last, approach)
+        result = _plan_spec(spec, world, q_now, cfg, scene, kin, last, approach, i == 0)
         legs.append(PlannedLeg(spec.kind, spec.goal, spec.constraints, result))
         if not result.success:
             reason = (

@@ -95,6 +95,22 @@ def test_local_workers_share_out_the_cpus_threads(tmp_path, tasks_mod):
         assert record["result"] == {"omp": str(expected), "torch": expected}
 
 
+def test_limit_threads_sets_a_loaded_torch_and_the_variables(monkeypatch):
+    import torch
+
+    from cbnirl.analysis.executors import THREAD_VARIABLES, limit_threads
+
+    before = torch.get_num_threads()
+    for name in THREAD_VARIABLES:
+        monkeypatch.delenv(name, raising=False)
+    try:
+        limit_threads(1)
+        assert torch.get_num_threads() == 1
+        assert all(os.environ[name] == "1" for name in THREAD_VARIABLES)
+    finally:
+        torch.set_num_threads(before)
+
+
 def test_killed_sweep_resumes_without_recomputing_finished_tasks(tmp_path, tasks_mod):
     n, out, markers = 10, tmp_path / "out", tmp_path / "markers"
     # The first run imports the task module by name (sys.path), so workers get it by reference.

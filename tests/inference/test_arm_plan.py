@@ -173,3 +173,18 @@ def test_in_pipe_is_the_pipe_through_the_ring() -> None:
     np.testing.assert_array_equal(in_pipe(f), expected)
     first = int(np.flatnonzero(expected)[0])
     assert _outside(f) == first and _outside(f[~expected]) == int((~expected).sum())
+
+
+def test_guesses_retry_learned_and_first_legs_only() -> None:
+    from cbnirl.inference.arm_plan import guesses
+
+    path = np.zeros((3, 6))
+    free = LegSpec("goal", path[-1], (), path)
+    learned = free._replace(learned=True)
+    cfg = PlanConfig()
+    assert guesses(free, cfg, first=False) == ("band",)  # a failing baseline leg: once
+    assert guesses(learned, cfg, first=False) == ("band", "line")
+    assert guesses(free, cfg, first=True) == ("band", "line", "home")
+    assert guesses(learned, PlanConfig(retry=False), first=True) == ("band",)
+    assert guesses(free, PlanConfig(init="replay"), first=False) == ("replay", "line")
+    assert guesses(free, PlanConfig(init="line"), first=True) == ("line", "home")
