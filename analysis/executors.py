@@ -88,11 +88,12 @@ def limit_threads(threads: int) -> None:
     """Cap this process's OpenMP, BLAS and torch thread pools at ``threads``.
 
     A pool worker's libraries each start one thread per core by default, so ``workers``
-    workers oversubscribe the machine ``workers``-fold; OpenMP threads then spin on cores
-    the others need (measured: proxsuite's QPs 3-4x slower, a Table 1 chunk 4x slower with
-    2 workers on 2 cores). The variables reach libraries loaded later; torch's pool, which
-    proxsuite's OpenMP shares, is set directly where torch is already loaded (a spawned worker
-    imports the parent's main module, and with it often torch, before this runs).
+    workers oversubscribe the machine ``workers``-fold and their OpenMP threads compete for
+    the cores (measured with ``benchmarks/bench_sweep_threads.py``: 5% on TO+Human plans with
+    2 workers on 2 cores; more where a worker's QPs are larger). The variables reach libraries
+    loaded later; torch's pool, which proxsuite's OpenMP shares, is set directly where torch is
+    already loaded (a spawned worker imports the parent's main module, and with it often
+    torch, before this runs).
     """
     for name in THREAD_VARIABLES:
         os.environ[name] = str(threads)
