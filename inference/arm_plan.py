@@ -23,10 +23,22 @@ replay everywhere, TO+BN-IRL inherited that planner and threaded the bent pipes 
 poses each: 9/10 bend90, 10/10 multibend), unlike the paper's 0/100; with ``"band"`` it fails
 there as in the paper (0/5 bend90) while TO+CBN-IRL succeeds (5/5). The replay up to the pipe
 rescued approach legs the line ran into the pipe (bend180, initial pose 3 of seed 0).
+
+The arm's configuration. A clamp pose leaves the arm one free DOF (the roll about the ring
+axis) and several IK branches, and the branch an approach ends on decides whether the band's
+legs can follow the pipe: of the bend180 failures on 100 poses (seed 0), 7 of 8 started more
+than 2.5 rad from the home posture. So the first leg's last guesses (:func:`guesses`) and the
+approach of the home-branch retry (:func:`plan_specs`) aim for the IK solution nearest the home
+posture (:func:`_home_ik`): by the straight joint line, or where that runs into the pipe, by a
+joint-space RRT's path (:mod:`cbnirl.sim.joint_rrt`); and they are pulled to end there by the
+SQP's posture cost (``PlanConfig.posture_weight``), since its displacement cost alone returns
+the roll to the start's (measured: the home-branch retry then ended where the first try had).
+With both, 7 of the 8 failures planned (the RRT alone: 5).
 """
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field, replace
 from typing import NamedTuple
@@ -39,6 +51,7 @@ from cbnirl.inference.task import LearnedPartition, LearnedTask
 from cbnirl.sim.arm_scene import ArmScene
 from cbnirl.sim.clamp import CLAMP_RADIUS, CLAMP_TUBE
 from cbnirl.sim.ik import home_posture, solve_ik, tool_forward, track_poses
+from cbnirl.sim.joint_rrt import connect
 from cbnirl.sim.kinematics import ArmKinematics
 from cbnirl.sim.pipe_world import TOOL_FEATURES, PipeWorld
 from cbnirl.sim.pipes import pipe_features
@@ -51,6 +64,7 @@ from cbnirl.sim.sqp import (
     plan_leg,
 )
 from cbnirl.sim.tool_space import interpolate, split
+from cbnirl.sim.ur5e import UR5E_LIMITS
 
 INITS = ("band", "replay", "line")
 
@@ -78,6 +92,10 @@ class PlanConfig:
         its approach on the home branch (:func:`plan_specs`).
     max_band_states : banded legs longer than this many replay states are planned in pieces
         (:func:`split_leg`; 0: never).
+    seed : seed of the joint-space RRT's random configurations (:func:`_rrt_guess`).
+    posture_weight : a leg started on the home branch (the ``"home"`` and ``"rrt"`` guesses, and
+        the approach of the home-branch retry) is also pulled to end there, by the SQP's cost
+        ``posture_weight * ||q_L - q_home||^2`` (``LegProblem.goal_posture``; 0: not pulled).
     sqp : the SQP settings.
     """
 
@@ -90,6 +108,8 @@ class PlanConfig:
     subgoal_tolerance: tuple[float, float] = (0.01, 0.1)
     retry: bool = True
     max_band_states: int = 20
+    seed: int = 0
+    posture_weight: float = 1.0
     sqp: SQPConfig = field(default_factory=SQPConfig)
 
     def validate(self) -> None:
@@ -259,29 +279,77 @@ def _track(kin, world: PipeWorld, path: np.ndarray, q_start) -> tuple[np.ndarray
     return q_dense[keep], ok_dense[keep]
 
 
-def _posture_line(kin, world: PipeWorld, spec: LegSpec, q_start, cfg: PlanConfig):
-    """The straight joint line to the goal's IK solution nearest the home posture (elbow up,
-    tool down), or None where IK misses it. For free legs: the replay, tracked from where the
-    arm is, keeps the arm on its branch, and an entry leg may end with the elbow at its limit,
-    from where the band's legs cannot follow the pipe (measured: 2 of 3 failures on bend180,
-    seed 2, began so)."""
+def _home_ik(kin, world: PipeWorld, spec: LegSpec, q_start) -> np.ndarray | None:
+    """The IK solution of the leg's goal nearest the home posture (elbow up, tool down), its
+    full-turn joints turned to the angles nearest ``q_start`` (:func:`nearest_turn`); None
+    where IK misses it."""
     p, u = split(spec.goal, world.weight)
     home = home_posture(kin, u[None])
     res = solve_ik(kin, p, u, home[0], restarts=0, posture=home[0])
-    if not res.success[0]:
+    return nearest_turn(res.q[0], q_start) if res.success[0] else None
+
+
+def _posture_line(spec: LegSpec, q_start, cfg: PlanConfig, q_goal):
+    """The straight joint line to ``q_goal`` (:func:`_home_ik`), or None where IK missed it.
+    For free legs: the replay, tracked from where the arm is, keeps the arm on its branch, and
+    an entry leg may end with the elbow at its limit, from where the band's legs cannot follow
+    the pipe (measured: 2 of 3 failures on bend180, seed 2, began so)."""
+    return None if q_goal is None else np.linspace(q_start, q_goal, waypoints(spec, cfg))
+
+
+def _rrt_guess(scene, q_start, cfg: PlanConfig, q_goal):
+    """A collision-free joint path to ``q_goal`` (:func:`_home_ik`) from the joint-space RRT
+    (:func:`cbnirl.sim.joint_rrt.connect`), resampled by length to ``cfg.max_waypoints``;
+    None where IK or the RRT finds none. For a first leg that must change IK branch next to
+    the pipe (module docstring of :mod:`cbnirl.sim.joint_rrt`)."""
+    if q_goal is None:
         return None
-    return np.linspace(q_start, res.q[0], waypoints(spec, cfg))
+    path = connect(scene, q_start, q_goal, seed=cfg.seed)
+    return None if path is None else resample_by_length(path, cfg.max_waypoints)
 
 
-def _initial(kin, world: PipeWorld, spec: LegSpec, q_start, cfg: PlanConfig, init: str, approach):
+def resample_by_length(path: np.ndarray, n: int) -> np.ndarray:
+    """``n`` configurations evenly spaced by joint-space length along the polyline ``path``."""
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    t = np.linspace(0.0, s[-1], n)
+    return np.column_stack([np.interp(t, s, path[:, j]) for j in range(path.shape[1])])
+
+
+def nearest_turn(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """``q (6,)`` with each joint that turns more than a full turn moved by whole turns to the
+    equivalent angle nearest ``ref``'s, inside its limits: the same arm, reached from ``ref``
+    without a needless turn (measured: a home-branch line turned the wrist by 6.9 rad and swept
+    the ring through the pipe)."""
+    q = np.array(q, float)
+    for j, (lo, hi) in enumerate(UR5E_LIMITS):
+        if hi - lo < 2 * np.pi:
+            continue
+        k = np.round((ref[j] - q[j]) / (2 * np.pi))
+        for shift in (k, k - np.sign(k)):
+            cand = q[j] + 2 * np.pi * shift
+            if lo <= cand <= hi:
+                q[j] = cand
+                break
+    return q
+
+
+def _initial(
+    kin, world, scene, spec: LegSpec, q_start, cfg: PlanConfig, init: str, approach, home=None
+):  # fmt: skip
+    """The initial guess of ``init`` (None: the SQP's straight line); ``home``, a function
+    giving :func:`_home_ik` (computed at most once per leg by :func:`_plan_spec`)."""
+    if home is None:
+        home = lambda: _home_ik(kin, world, spec, q_start)  # noqa: E731
+    if init == "rrt":
+        return _rrt_guess(scene, q_start, cfg, home())
     if approach:  # a free leg before any band: end it on the home branch
-        guess = _posture_line(kin, world, spec, q_start, cfg)
+        guess = _posture_line(spec, q_start, cfg, home())
         if guess is not None:
             return guess
     if init == "line":
         return None
     if init == "home":
-        return _posture_line(kin, world, spec, q_start, cfg)
+        return _posture_line(spec, q_start, cfg, home())
     if init == "band" and not spec.learned:
         return _outside_guess(kin, world, spec, q_start, cfg)
     q = _tracked(kin, world, spec.path, q_start)
@@ -330,20 +398,27 @@ def _same_guess(a: np.ndarray | None, b: np.ndarray | None) -> bool:
 def guesses(spec: LegSpec, cfg: PlanConfig, first: bool) -> tuple[str, ...]:
     """The initial guesses a leg is planned from, in turn, until one succeeds: ``cfg.init``'s;
     with ``cfg.retry``, then the line for a learned leg (or with ``init="replay"``), and the
-    line and the home branch (:func:`_posture_line`) for the ``first`` leg, the one from the
-    initial pose.
+    line, the home branch (:func:`_posture_line`) and the joint-space RRT's path to it
+    (:func:`_rrt_guess`) for the ``first`` leg, the one from the initial pose.
 
     The retry of learned legs: the tracked replay and the line each won on some poses. The
     first leg's: from a random initial pose beside or below the pipe, the replay up to the pipe,
     the line and the home branch each were the one that converged on some bend180 poses (seed
-    0: poses 4 and 5 of 100, one each). Other free legs are planned once: a retry there doubled
-    the cost of every failing baseline leg (multibend TO+BN-IRL: 16 s a pose).
+    0: poses 4 and 5 of 100, one each); the RRT, where the arm starts on an IK branch far from
+    the home posture (bend180, seed 0: 4 of 5 such first legs that failed from the others
+    converged from it), for a first leg whose replay runs mostly outside the pipe (the RRT plans
+    round the pipe, not through it: along it, it would only add a failing SQP run to a baseline
+    such as TO+BN-IRL at eta 1e-3, one leg through the whole pipe). Other free legs are planned
+    once: a retry there doubled the cost of every failing baseline leg (multibend TO+BN-IRL:
+    16 s a pose).
     """
     out = [cfg.init]
     if cfg.retry and cfg.init != "line" and (spec.learned or cfg.init == "replay" or first):
         out.append("line")
     if cfg.retry and first:
         out.append("home")
+        if 2 * spec.outside >= len(spec.path):  # an approach: the RRT knows nothing of the pipe
+            out.append("rrt")
     return tuple(out)
 
 
@@ -357,11 +432,16 @@ def _plan_spec(
     p, u = split(spec.goal, world.weight)
     inits = guesses(spec, cfg, first)
     result, tried = None, []
+    home = functools.cache(lambda: _home_ik(kin, world, spec, q_now))  # one IK per leg
     for init in inits:
-        initial = _initial(kin, world, spec, q_now, cfg, init, approach)
-        if any(_same_guess(initial, t) for t in tried):
+        initial = _initial(kin, world, scene, spec, q_now, cfg, init, approach, home)
+        # A guess on the home branch is also the leg's end: the goal pose leaves the roll
+        # free, and the displacement cost alone turns it back to the start's.
+        on_home = approach or init in ("home", "rrt")
+        posture = home() if on_home and cfg.posture_weight else None
+        if any(_same_guess(initial, t) and _same_guess(posture, pt) for t, pt in tried):
             continue  # the same guess again (the replay fell back to the line)
-        tried.append(initial)
+        tried.append((initial, posture))
         problem = LegProblem(
             scene=scene,
             kin=kin,
@@ -371,11 +451,13 @@ def _plan_spec(
             constraints=spec.constraints,
             pipe=world.pipe,
             start=world.start_position,
-            n_waypoints=waypoints(spec, cfg),
+            n_waypoints=waypoints(spec, cfg) if initial is None else len(initial),
             margin=cfg.margin,
             initial=initial,
             goal_tolerance=(0.0, 0.0) if last else cfg.subgoal_tolerance,
             feature_cost=spec.cost,
+            goal_posture=posture,
+            posture_weight=cfg.posture_weight,
         )
         result = plan_leg(problem, cfg.sqp)
         if result.success or result.reason.startswith("infeasible"):

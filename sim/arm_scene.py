@@ -46,7 +46,11 @@ CLAMP_MOUNT = np.array(
 # Elbow up, tool pointing down (q2 + q3 + q4 = -pi/2), the clamp 0.48 m above the table in
 # front of the base: clear of the table and of every built-in pipe.
 HOME_Q = np.array([np.pi, -1.6, 1.2, -np.pi / 2 + 0.4, -np.pi / 2, 0.0])
-TABLE_X, TABLE_Y, TABLE_THICKNESS = (-0.3, 1.0), (-0.8, 0.8), 0.05
+# The table is a solid block under its top and wider than the arm's reach (about 1 m from the
+# shoulder), so no link can pass below it: a 5 cm slab let IK and the SQP put the elbow 24 cm
+# under the top, through the table (measured: 9 of 400 sampled initial arm configurations,
+# 5 of them bend180 starts, each a TO+CBN-IRL failure from a configuration no arm can have).
+TABLE_X, TABLE_Y, TABLE_THICKNESS = (-1.1, 1.1), (-1.1, 1.1), 1.1
 CAMERA_POS = np.array([1.45, -1.05, 0.95])
 CAMERA_TARGET = np.array([0.45, 0.0, 0.25])
 CAMERA = "workspace"

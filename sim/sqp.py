@@ -15,7 +15,11 @@ A joint-space trajectory ``q_1 .. q_L`` of the UR5e, ``q_1`` fixed at the start,
 
 A problem may add a cost linear in pipe features, ``sum_t c . f(q_t)``
 (:class:`FeatureCost`, ``LegProblem.feature_cost``; a learned reward's negative): it enters each
-QP by its gradient (see :mod:`cbnirl.sim.sqp_qp`) and both merits by its value.
+QP by its gradient (see :mod:`cbnirl.sim.sqp_qp`) and both merits by its value. It may also pull
+the last waypoint towards a configuration, ``w ||q_L - goal_posture||^2``
+(``LegProblem.goal_posture``: the goal pose leaves the roll about the ring axis free, and the
+displacement cost alone ends the leg at the roll nearest ``q0``); that cost is quadratic, so it
+enters the QP's Hessian and both merits exactly.
 
 TrajOpt's scheme (Schulman et al. 2014), with its defaults: linearise the constraints (features
 through pytorch-kinematics by autograd, :mod:`cbnirl.sim.tool_features_torch`; distances through
@@ -92,6 +96,7 @@ from cbnirl.sim.sqp_rows import (
     evaluate_rows,
     feature_rows,
     goal_tolerances,
+    posture_cost,
 )
 
 __all__ = ["FeatureConstraint", "FeatureCost", "LegProblem", "SQPConfig", "SQPResult", "plan_leg"]
@@ -244,7 +249,9 @@ def leg_context(problem: LegProblem, config: SQPConfig = _DEFAULT_CONFIG) -> Con
         axis_basis(problem.goal_axis),
         np.asarray(start, float),
         CollisionDistance(problem.scene, cutoff),
-        cost_hessian(problem.n_waypoints),
+        cost_hessian(
+            problem.n_waypoints, 0.0 if problem.goal_posture is None else problem.posture_weight
+        ),
     )
 
 
@@ -346,6 +353,9 @@ def plan_leg(problem: LegProblem, config: SQPConfig = _DEFAULT_CONFIG) -> SQPRes
             "points added between waypoints"
         )
     n_var = 6 * (problem.n_waypoints - 1) + len(rows.kind)
+    posture = 0.0
+    if problem.goal_posture is not None:
+        posture = posture_cost(problem, st.q[1:], False)[0]
     size = QPSize(n_var, 0, len(rows.value), n_var)
     return SQPResult(
         q=st.q,
@@ -360,5 +370,6 @@ def plan_leg(problem: LegProblem, config: SQPConfig = _DEFAULT_CONFIG) -> SQPRes
         mu=st.mu,
         dense_points=len(st.points) - (problem.n_waypoints - 1),
         qp_size=size,
-        feature_cost=rows.cost,
+        feature_cost=rows.cost - posture,
+        posture_cost=posture,
     )

@@ -73,6 +73,13 @@ class LegProblem:
         the goal from ``q0``); its first row is replaced by ``q0``.
     feature_cost : FeatureCost, optional
         A cost linear in pipe features, added to the displacement cost (default: none).
+    goal_posture : array (6,), optional
+        A configuration the last waypoint is pulled towards by the cost
+        ``posture_weight * ||q_L - goal_posture||^2`` (as given: no angle is wrapped). The
+        goal pose leaves the roll about the ring axis free, and the displacement cost alone
+        ends a leg at the roll nearest ``q0``; this chooses it (default: none).
+    posture_weight : float
+        The weight of that cost (per rad^2), >= 0.
     goal_tolerance : (float, float)
         How far the last waypoint may be from the goal: per position component (m) and per
         axis component normal to ``u*`` (about rad). (0, 0), the default, is the exact pose; a
@@ -94,6 +101,8 @@ class LegProblem:
     initial: np.ndarray | None = None
     feature_cost: FeatureCost | None = None
     goal_tolerance: tuple[float, float] = (0.0, 0.0)
+    goal_posture: np.ndarray | None = None
+    posture_weight: float = 1.0
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__  # frozen: normalise once here
@@ -135,6 +144,13 @@ class LegProblem:
             set_(self, "initial", init)
         if self.feature_cost is not None:
             set_(self, "feature_cost", _feature_cost(self.feature_cost, self.pipe))
+        if self.goal_posture is not None:
+            posture = np.asarray(self.goal_posture, float).reshape(-1)
+            if posture.shape != (6,) or not np.all(np.isfinite(posture)):
+                raise ValueError(f"goal_posture must be 6 finite joint angles, got {posture}")
+            set_(self, "goal_posture", posture)
+        if not (np.isfinite(self.posture_weight) and self.posture_weight >= 0):
+            raise ValueError(f"posture_weight must be finite and >= 0, got {self.posture_weight}")
 
 
 def _feature_cost(cost: FeatureCost, pipe: Pipe | None) -> FeatureCost:
@@ -223,6 +239,7 @@ class SQPResult(NamedTuple):
     dense_points: int  # collision points added between waypoints
     qp_size: QPSize
     feature_cost: float = 0.0  # the problem's FeatureCost at q (0 without one)
+    posture_cost: float = 0.0  # posture_weight ||q_L - goal_posture||^2 (0 without a posture)
 
     @property
     def success(self) -> bool:

@@ -58,13 +58,14 @@ def group_violation(value: np.ndarray, group: np.ndarray, n_groups: int) -> np.n
     return out
 
 
-def cost_hessian(n_waypoints: int) -> np.ndarray:
+def cost_hessian(n_waypoints: int, posture_weight: float = 0.0) -> np.ndarray:
     """The Hessian ``(6 (L-1), 6 (L-1))`` of ``sum ||q_{t+1} - q_t||^2`` in the free waypoints
     ``q_2..q_L``: ``2 kron(T, I_6)``, T tridiagonal (2 on the diagonal, 1 for the last
-    waypoint, which has one neighbour, and -1 beside it). Constant for a given L."""
+    waypoint, which has one neighbour, and -1 beside it); plus ``2 w I`` on the last
+    waypoint's block for a posture cost ``w ||q_L - posture||^2``. Constant for a given L."""
     n = n_waypoints - 1
     tri = 2.0 * np.eye(n) - np.eye(n, k=1) - np.eye(n, k=-1)
-    tri[-1, -1] = 1.0
+    tri[-1, -1] = 1.0 + posture_weight
     return 2.0 * np.kron(tri, np.eye(6))
 
 
@@ -109,14 +110,15 @@ def model_merit(q: np.ndarray, step: np.ndarray, rows: Rows, mu: float) -> float
     new[1:] += step.reshape(-1, 6)
     lin = rows.value + rows.jacobian @ step
     out = trajectory_cost(new) + mu * group_violation(lin, rows.group, len(rows.kind)).sum()
-    if rows.cost_gradient is not None:  # the feature cost, linearised
+    if rows.cost_gradient is not None:  # the feature cost linearised, the posture cost exact
         out += rows.cost + float(rows.cost_gradient @ step)
+        out += rows.curvature * float(step[-6:] @ step[-6:])
     return out
 
 
 def merit(q: np.ndarray, rows: Rows, mu: float) -> float:
     """``cost + mu * sum of group violations`` of trajectory ``q`` with its rows (plus the
-    feature cost, ``rows.cost``, 0 without one)."""
+    feature and posture costs, ``rows.cost``, 0 without them)."""
     penalty = mu * group_violation(rows.value, rows.group, len(rows.kind)).sum()
     return trajectory_cost(q) + penalty + rows.cost
 

@@ -61,8 +61,9 @@ class Rows(NamedTuple):
     jacobian: np.ndarray | None  # (m, 6 (L - 1)) d g / d (q_2..q_L), or None
     group: np.ndarray  # (m,) int, the slack group of each row
     kind: np.ndarray  # (n_groups,) int, GOAL / FEATURES / COLLISION
-    cost: float = 0.0  # the problem's feature cost (0 without one)
-    cost_gradient: np.ndarray | None = None  # (6 (L - 1),) its gradient, when linearised
+    cost: float = 0.0  # the problem's feature and posture costs (0 without them)
+    cost_gradient: np.ndarray | None = None  # (6 (L - 1),) their gradient, when linearised
+    curvature: float = 0.0  # the posture cost's weight: its model adds w ||step of q_L||^2
 
 
 class FeatureRow(NamedTuple):
@@ -280,7 +281,26 @@ def evaluate_rows(ctx: Context, q: np.ndarray, points: np.ndarray, jacobian: boo
     if prob.feature_cost is not None:
         cost, grad = feature_cost(ctx, free, p, u, jacobian)
         rows = rows._replace(cost=cost, cost_gradient=grad)
+    if prob.goal_posture is not None:
+        cost, grad = posture_cost(prob, free, jacobian)
+        if grad is not None and rows.cost_gradient is not None:
+            grad = grad + rows.cost_gradient
+        w = prob.posture_weight
+        rows = rows._replace(cost=rows.cost + cost, cost_gradient=grad, curvature=w)
     return rows
+
+
+def posture_cost(
+    prob: LegProblem, free: np.ndarray, jacobian: bool
+) -> tuple[float, np.ndarray | None]:
+    """``w ||q_L - goal_posture||^2`` at the free waypoints ``free (L-1, 6)`` and its gradient
+    ``(6 (L-1),)`` (zero but for the last waypoint's block) or None."""
+    d = free[-1] - prob.goal_posture
+    grad = None
+    if jacobian:
+        grad = np.zeros(free.size)
+        grad[-6:] = 2.0 * prob.posture_weight * d
+    return float(prob.posture_weight * d @ d), grad
 
 
 def feature_cost(

@@ -145,22 +145,33 @@ def test_band_init_uses_the_replay_where_a_constraint_holds_or_out_of_the_pipe(t
         n = waypoints(spec, cfg)
         # A free leg that starts in the pipe gets TrajOpt's straight line: no roadmap path.
         inside = spec._replace(learned=False, outside=0)
-        assert _initial(kin, world, inside, q0, cfg, "band", False) is None
-        guess = _initial(kin, world, spec, q0, cfg, "band", False)
+        assert _initial(kin, world, None, inside, q0, cfg, "band", False) is None
+        guess = _initial(kin, world, None, spec, q0, cfg, "band", False)
         if spec.learned and guess is not None:
             assert guess.shape == (n, 6)
             np.testing.assert_allclose(guess[0], q0)
-        assert _initial(kin, world, spec, q0, cfg, "line", False) is None
+        assert _initial(kin, world, None, spec, q0, cfg, "line", False) is None
     # The first (approach) leg: the replay up to the pipe, then the line to the goal.
     first = specs[0]._replace(learned=False)
     assert first.outside >= 2
     assert not in_pipe(world.features(first.path[: first.outside])).any()
-    guess = _initial(kin, world, first, q0, cfg, "band", False)
+    guess = _initial(kin, world, None, first, q0, cfg, "band", False)
     assert guess is not None and guess.shape == (waypoints(first, cfg), 6)
     p, u = tool_forward(kin, guess[-1:])
     goal_p, goal_u = split(first.goal, world.weight)
     np.testing.assert_allclose(p.numpy()[0], goal_p, atol=2e-3)
     assert abs(float(u.numpy()[0] @ goal_u)) > 0.99
+    # The RRT's guess: from q0, collision free throughout, to the goal on the home branch.
+    from cbnirl.sim.joint_rrt import segment_free
+
+    scene = ArmScene(world.pipe)
+    guess = _initial(kin, world, scene, first, q0, cfg, "rrt", False)
+    assert guess is not None and guess.shape == (cfg.max_waypoints, 6)
+    np.testing.assert_allclose(guess[0], q0)
+    assert all(segment_free(scene, a, b) for a, b in zip(guess[:-1], guess[1:], strict=True))
+    p, u = tool_forward(kin, guess[-1:])
+    np.testing.assert_allclose(p.numpy()[0], goal_p, atol=2e-3)
+    assert float(u.numpy()[0] @ goal_u) > 0.99
 
 
 def test_in_pipe_is_the_pipe_through_the_ring() -> None:
@@ -179,12 +190,75 @@ def test_guesses_retry_learned_and_first_legs_only() -> None:
     from cbnirl.inference.arm_plan import guesses
 
     path = np.zeros((3, 6))
-    free = LegSpec("goal", path[-1], (), path)
+    free = LegSpec("goal", path[-1], (), path, outside=2)  # an approach: mostly outside
     learned = free._replace(learned=True)
     cfg = PlanConfig()
     assert guesses(free, cfg, first=False) == ("band",)  # a failing baseline leg: once
     assert guesses(learned, cfg, first=False) == ("band", "line")
-    assert guesses(free, cfg, first=True) == ("band", "line", "home")
+    assert guesses(free, cfg, first=True) == ("band", "line", "home", "rrt")
     assert guesses(learned, PlanConfig(retry=False), first=True) == ("band",)
     assert guesses(free, PlanConfig(init="replay"), first=False) == ("replay", "line")
-    assert guesses(free, PlanConfig(init="line"), first=True) == ("line", "home")
+    assert guesses(free, PlanConfig(init="line"), first=True) == ("line", "home", "rrt")
+    along = free._replace(outside=1)  # mostly along the pipe: no RRT round it
+    assert guesses(along, cfg, first=True) == ("band", "line", "home")
+
+
+def test_nearest_turn_is_the_same_arm_without_a_needless_turn() -> None:
+    from cbnirl.inference.arm_plan import nearest_turn
+    from cbnirl.sim.ur5e import UR5E_LIMITS
+
+    lo, hi = np.array(UR5E_LIMITS).T
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        q, ref = rng.uniform(lo, hi), rng.uniform(lo, hi)
+        got = nearest_turn(q, ref)
+        turns = (got - q) / (2 * np.pi)
+        np.testing.assert_allclose(turns, np.round(turns), atol=1e-12)  # whole turns only
+        assert got[2] == q[2]  # the elbow turns less than a full turn: left alone
+        assert (got >= lo).all() and (got <= hi).all()
+        # No equivalent angle inside the limits is nearer the reference.
+        for j in (0, 1, 3, 4, 5):
+            for k in (-2, -1, 1, 2):
+                alt = got[j] + 2 * np.pi * k
+                if lo[j] <= alt <= hi[j]:
+                    assert abs(got[j] - ref[j]) <= abs(alt - ref[j]) + 1e-12
+
+
+def test_home_branch_guesses_also_pull_the_legs_end_there(task, start, monkeypatch) -> None:
+    from cbnirl.inference import arm_plan
+    from cbnirl.inference.pipe_replay import predict_pipe
+
+    world, q0 = start
+    pred = predict_pipe(task, world, PredictConfig(roadmap=ROADMAP))
+    spec = leg_specs(task, pred)[0]
+    spec = spec._replace(outside=len(spec.path))  # an approach: the RRT is among its guesses
+    kin, cfg = ArmKinematics(), PlanConfig()
+    scene = ArmScene(world.pipe)
+    asked = []  # every guess fails (no SQP is run): all of them are asked for
+    monkeypatch.setattr(arm_plan, "plan_leg", lambda problem, config: _failed(asked, problem))
+    arm_plan._plan_spec(spec, world, q0, cfg, scene, kin, last=False, approach=False, first=True)
+    home = arm_plan._home_ik(kin, world, spec, q0)
+    assert home is not None
+    postures = {p.goal_posture is not None for p in asked}
+    assert postures == {True, False}
+    for problem in asked:
+        if problem.goal_posture is not None:  # the "home" and "rrt" guesses
+            np.testing.assert_array_equal(problem.goal_posture, home)
+            np.testing.assert_allclose(problem.initial[-1], home, atol=1e-9)
+    assert len(asked) == 4  # band, line, home, rrt: none the same as another
+    # On the home branch's retry, every guess of the approach is pulled there.
+    asked.clear()
+    arm_plan._plan_spec(spec, world, q0, cfg, scene, kin, last=False, approach=True, first=True)
+    assert asked and all(p.goal_posture is not None for p in asked)
+    asked.clear()
+    no_pull = PlanConfig(posture_weight=0.0)
+    arm_plan._plan_spec(spec, world, q0, no_pull, scene, kin, last=False, approach=True, first=True)
+    assert all(p.goal_posture is None for p in asked)
+
+
+def _failed(asked, problem):
+    from cbnirl.sim.sqp import SQPResult
+
+    asked.append(problem)
+    q = np.zeros((problem.n_waypoints, 6)) if problem.initial is None else problem.initial
+    return SQPResult(q, False, None, False, 0, 0, 0.0, 0.0, "not converged (test)", 1.0, 0, None)

@@ -65,8 +65,9 @@ def test_home_pose_is_clear_of_table_and_every_built_in_pipe() -> None:
 
 
 def test_adjacent_links_and_the_clamp_on_its_link_do_not_count(scene) -> None:
-    # Stretched out, consecutive capsules overlap at every joint: nothing else touches.
-    assert not scene.in_collision(np.zeros(6))
+    # Stretched out upright, consecutive capsules overlap at every joint: nothing else touches.
+    # (Stretched flat, q = 0, the clamp hangs 3 mm into the table top, 0.9 m behind the base.)
+    assert not scene.in_collision(np.array([0.0, -np.pi / 2, 0.0, 0.0, 0.0, 0.0]))
 
 
 def test_folded_elbow_is_a_self_collision(scene) -> None:
@@ -80,6 +81,17 @@ def test_clamp_pushed_into_the_table_collides(scene, kin) -> None:
     hits = scene.collisions(res.q[0])
     assert any("table" in pair[:2] and ("clamp" in pair[0] + pair[1]) for pair in hits)
     assert all(dist <= 0 for *_, dist in hits)
+
+
+def test_no_link_passes_under_the_table(scene) -> None:
+    # Shoulder lifted down, elbow folded back up: the elbow is 0.2-0.3 m under the table's top
+    # (a configuration IK reaches: a thin table slab let such arms count as collision free).
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        q = np.array([rng.uniform(-np.pi, np.pi), rng.uniform(1.1, 1.4), -2.2, -1.8, 0.4, 2.1])
+        scene.set_q(q)
+        assert scene.data.xpos[scene.model.body("link3").id, 2] < -0.15
+        assert any("table" in pair[:2] for pair in scene.collisions(q)), q
 
 
 def test_clamp_through_the_pipe_wall_collides(kin) -> None:

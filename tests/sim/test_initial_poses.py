@@ -40,6 +40,8 @@ def test_poses_are_free_reachable_and_repeatable(name: str) -> None:
         np.testing.assert_allclose(got_p, pj, atol=1e-4)
         np.testing.assert_allclose(got_u, uj, atol=1e-3)
         assert not scene.in_collision(q)
+        links = [scene.model.body(f"link{i}").id for i in range(2, 7)]
+        assert (scene.data.xpos[links, 2] > 0).all()  # the arm above the table's top
     # Tool down (the flange's z axis, from flange to clamp, points below the horizon: the
     # handle stands above the ring) for every pose; the first IK cut had it for about half.
     kin = ArmKinematics()
