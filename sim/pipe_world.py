@@ -143,7 +143,7 @@ def pipe_world(
 ) -> PipeWorld:
     """The clamp-passing world of ``pipe``; ``start`` ``[x, y, z, ux, uy, uz]`` or the default."""
     default = partial(default_start, pipe)
-    s = world_start(start, weight, default, pipe.source, PipeError, allow_bool=True)
+    s = world_start(start, weight, default, pipe.source, PipeError)
     return PipeWorld(pipe, s, float(weight), pipe.name, pipe.source)
 
 

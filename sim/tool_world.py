@@ -66,8 +66,6 @@ def world_start(
     default: Callable[[Any], np.ndarray],
     source: str,
     error: type[InputError],
-    *,
-    allow_bool: bool = False,
 ) -> np.ndarray:
     """A world's start pose ``(6,)``: the given one (:func:`parse_start`) or the default, once
     the orientation weight is checked.
@@ -84,16 +82,14 @@ def world_start(
         Where the world came from, for the errors.
     error : type[InputError]
         The world's error class.
-    allow_bool : bool
-        Let ``True`` pass as a weight of 1: the pipe world has always taken it, the pegboard world
-        refuses booleans.
 
     Raises
     ------
     InputError
         Of class ``error``: a bad weight (field ``"orientation_weight"``) or start (``"start"``).
     """
-    ok = (allow_bool or not isinstance(weight, bool)) and isinstance(weight, int | float)
+    # A boolean is an int to Python, and never a weight (``True`` is a flag, not 1.0).
+    ok = not isinstance(weight, bool) and isinstance(weight, int | float)
     if not (ok and math.isfinite(weight) and weight > 0):
         raise error(source, "orientation_weight", f"expected a finite number > 0, got {weight!r}")
     return default(weight) if start is None else parse_start(start, weight, source, error)

@@ -175,9 +175,10 @@ def test_bad_world_dicts_and_weights_are_named() -> None:
     with pytest.raises(PipeError) as err:
         pipe_world_from_dict({"type": "walls", "pipe": pipe.to_dict()}, "w.json")
     assert err.value.field == "type" and "w.json" in str(err.value)
-    with pytest.raises(PipeError) as err:
-        pipe_world(pipe, weight=0.0)
-    assert err.value.field == "orientation_weight"
+    for weight in (0.0, True, float("nan")):  # a boolean is refused as the pegboard's is
+        with pytest.raises(PipeError) as err:
+            pipe_world(pipe, weight=weight)
+        assert err.value.field == "orientation_weight"
 
 
 @pytest.mark.parametrize("name", BUILTIN_PIPES)
