@@ -51,7 +51,7 @@ from cbnirl.inference.task import LearnedPartition, LearnedTask
 from cbnirl.sim.arm_scene import ArmScene
 from cbnirl.sim.clamp import CLAMP_RADIUS, CLAMP_TUBE
 from cbnirl.sim.ik import home_posture, solve_ik, tool_forward, track_poses
-from cbnirl.sim.joint_rrt import connect
+from cbnirl.sim.joint_rrt import connect, nearest_turn
 from cbnirl.sim.kinematics import ArmKinematics
 from cbnirl.sim.pipe_world import TOOL_FEATURES, PipeWorld
 from cbnirl.sim.pipes import pipe_features
@@ -64,7 +64,6 @@ from cbnirl.sim.sqp import (
     plan_leg,
 )
 from cbnirl.sim.tool_space import interpolate, split
-from cbnirl.sim.ur5e import UR5E_LIMITS
 
 INITS = ("band", "replay", "line")
 
@@ -313,24 +312,6 @@ def resample_by_length(path: np.ndarray, n: int) -> np.ndarray:
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
     t = np.linspace(0.0, s[-1], n)
     return np.column_stack([np.interp(t, s, path[:, j]) for j in range(path.shape[1])])
-
-
-def nearest_turn(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
-    """``q (6,)`` with each joint that turns more than a full turn moved by whole turns to the
-    equivalent angle nearest ``ref``'s, inside its limits: the same arm, reached from ``ref``
-    without a needless turn (measured: a home-branch line turned the wrist by 6.9 rad and swept
-    the ring through the pipe)."""
-    q = np.array(q, float)
-    for j, (lo, hi) in enumerate(UR5E_LIMITS):
-        if hi - lo < 2 * np.pi:
-            continue
-        k = np.round((ref[j] - q[j]) / (2 * np.pi))
-        for shift in (k, k - np.sign(k)):
-            cand = q[j] + 2 * np.pi * shift
-            if lo <= cand <= hi:
-                q[j] = cand
-                break
-    return q
 
 
 def _initial(

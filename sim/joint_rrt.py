@@ -29,14 +29,31 @@ TAU = 2 * np.pi
 # Joints whose range covers a full turn: their angles are periodic for distances and steps.
 PERIODIC = np.array([hi - lo >= TAU - 1e-9 for lo, hi in UR5E_LIMITS])
 EDGE_STEP = 0.05  # rad: the largest joint move between checked configurations of a segment
-_LO = np.where(PERIODIC, -np.pi, [lo for lo, _ in UR5E_LIMITS])
-_HI = np.where(PERIODIC, np.pi, [hi for _, hi in UR5E_LIMITS])
+_LOWER, _UPPER = np.array(UR5E_LIMITS).T  # the joint limits
+_LO = np.where(PERIODIC, -np.pi, _LOWER)  # where random configurations are drawn
+_HI = np.where(PERIODIC, np.pi, _UPPER)
 
 
 def wrapped_delta(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``b - a`` with periodic joints taken the short way round (their part in ``[-pi, pi)``)."""
     d = np.asarray(b, float) - np.asarray(a, float)
     return np.where(PERIODIC, np.remainder(d + np.pi, TAU) - np.pi, d)
+
+
+def nearest_turn(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """``q (6,)`` with each periodic joint moved by whole turns to the equivalent angle nearest
+    ``ref``'s, inside its limits: the same arm, reached from ``ref`` without a needless turn
+    (measured: a home-branch line turned the wrist by 6.9 rad and swept the ring through the
+    pipe)."""
+    q = np.array(q, float)
+    for j in np.flatnonzero(PERIODIC):
+        k = np.round((ref[j] - q[j]) / TAU)
+        for shift in (k, k - np.sign(k)):
+            cand = q[j] + TAU * shift
+            if _LOWER[j] <= cand <= _UPPER[j]:
+                q[j] = cand
+                break
+    return q
 
 
 def segment_free(scene: ArmScene, a: np.ndarray, b: np.ndarray, step: float = EDGE_STEP) -> bool:
@@ -79,7 +96,7 @@ def _extend(scene, tree: _Tree, target: np.ndarray, step: float, greedy: bool) -
         d = wrapped_delta(tree.q[i], target)
         far = np.abs(d).max()
         new = tree.q[i] + (d if far <= step else d * (step / far))
-        if (new < np.array(UR5E_LIMITS)[:, 0]).any() or (new > np.array(UR5E_LIMITS)[:, 1]).any():
+        if (new < _LOWER).any() or (new > _UPPER).any():
             return i, False
         if not segment_free(scene, tree.q[i], new):
             return i, False
@@ -152,7 +169,6 @@ def connect(
 
 def _unwrapped(path: np.ndarray, q_start: np.ndarray) -> np.ndarray | None:
     out = q_start + np.vstack([np.zeros(6), np.cumsum(wrapped_delta(path[:-1], path[1:]), 0)])
-    lo, hi = np.array(UR5E_LIMITS).T
-    if (out < lo - 1e-9).any() or (out > hi + 1e-9).any():
+    if (out < _LOWER - 1e-9).any() or (out > _UPPER + 1e-9).any():
         return None
     return out

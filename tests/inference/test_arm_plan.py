@@ -203,27 +203,6 @@ def test_guesses_retry_learned_and_first_legs_only() -> None:
     assert guesses(along, cfg, first=True) == ("band", "line", "home")
 
 
-def test_nearest_turn_is_the_same_arm_without_a_needless_turn() -> None:
-    from cbnirl.inference.arm_plan import nearest_turn
-    from cbnirl.sim.ur5e import UR5E_LIMITS
-
-    lo, hi = np.array(UR5E_LIMITS).T
-    rng = np.random.default_rng(7)
-    for _ in range(200):
-        q, ref = rng.uniform(lo, hi), rng.uniform(lo, hi)
-        got = nearest_turn(q, ref)
-        turns = (got - q) / (2 * np.pi)
-        np.testing.assert_allclose(turns, np.round(turns), atol=1e-12)  # whole turns only
-        assert got[2] == q[2]  # the elbow turns less than a full turn: left alone
-        assert (got >= lo).all() and (got <= hi).all()
-        # No equivalent angle inside the limits is nearer the reference.
-        for j in (0, 1, 3, 4, 5):
-            for k in (-2, -1, 1, 2):
-                alt = got[j] + 2 * np.pi * k
-                if lo[j] <= alt <= hi[j]:
-                    assert abs(got[j] - ref[j]) <= abs(alt - ref[j]) + 1e-12
-
-
 def test_home_branch_guesses_also_pull_the_legs_end_there(task, start, monkeypatch) -> None:
     from cbnirl.inference import arm_plan
     from cbnirl.inference.pipe_replay import predict_pipe

@@ -9,8 +9,9 @@ import pytest
 
 from cbnirl.inference.arm_plan import dense_path
 from cbnirl.sim.arm_scene import HOME_Q, ArmScene
-from cbnirl.sim.joint_rrt import PERIODIC, TAU, connect, shortcut, wrapped_delta
+from cbnirl.sim.joint_rrt import PERIODIC, TAU, connect, nearest_turn, shortcut, wrapped_delta
 from cbnirl.sim.pipes import load_pipe
+from cbnirl.sim.ur5e import UR5E_LIMITS
 
 
 @pytest.fixture(scope="module")
@@ -65,3 +66,21 @@ def test_shortcut_keeps_the_ends_and_never_lengthens(scene) -> None:
     np.testing.assert_array_equal(short[[0, -1]], wiggly[[0, -1]])
     length = lambda p: np.linalg.norm(np.diff(p, axis=0), axis=1).sum()  # noqa: E731
     assert len(short) < len(wiggly) and length(short) <= length(wiggly) + 1e-12
+
+
+def test_nearest_turn_is_the_same_arm_without_a_needless_turn() -> None:
+    lo, hi = np.array(UR5E_LIMITS).T
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        q, ref = rng.uniform(lo, hi), rng.uniform(lo, hi)
+        got = nearest_turn(q, ref)
+        turns = (got - q) / (2 * np.pi)
+        np.testing.assert_allclose(turns, np.round(turns), atol=1e-12)  # whole turns only
+        assert got[2] == q[2]  # the elbow turns less than a full turn: left alone
+        assert (got >= lo).all() and (got <= hi).all()
+        # No equivalent angle inside the limits is nearer the reference.
+        for j in (0, 1, 3, 4, 5):
+            for k in (-2, -1, 1, 2):
+                alt = got[j] + 2 * np.pi * k
+                if lo[j] <= alt <= hi[j]:
+                    assert abs(got[j] - ref[j]) <= abs(alt - ref[j]) + 1e-12
