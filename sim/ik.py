@@ -27,7 +27,7 @@ import torch
 
 from cbnirl.sim.arm_scene import CLAMP_MOUNT, HOME_Q
 from cbnirl.sim.kinematics import ArmKinematics
-from cbnirl.sim.ur5e import UR5E_LIMITS
+from cbnirl.sim.ur5e import PERIODIC_JOINTS, UR5E_LIMITS
 
 DAMPING = 1e-4  # lambda, in (m or rad)^2: small, the error is clipped instead (MAX_STEP)
 MAX_STEP = (0.1, 0.5)  # largest position (m) and angle (rad) error one step aims at
@@ -39,7 +39,7 @@ POSTURE_MAX_STEP = 0.2  # rad: the largest null-space posture move of one step
 POSTURE_FADE = (0.1, 0.5)
 _LOWER = torch.tensor([lo for lo, _ in UR5E_LIMITS], dtype=torch.float64)
 _UPPER = torch.tensor([hi for _, hi in UR5E_LIMITS], dtype=torch.float64)
-_WRAP = (_UPPER - _LOWER) >= 2 * np.pi - 1e-9  # joints turning a full turn: posture mod 2 pi
+_WRAP = torch.tensor(PERIODIC_JOINTS)  # joints turning more than a full turn: posture mod 2 pi
 
 
 class IKResult(NamedTuple):

@@ -23,11 +23,11 @@ from __future__ import annotations
 import numpy as np
 
 from cbnirl.sim.arm_scene import ArmScene
-from cbnirl.sim.ur5e import UR5E_LIMITS
+from cbnirl.sim.ur5e import PERIODIC_JOINTS, UR5E_LIMITS
 
 TAU = 2 * np.pi
-# Joints whose range covers a full turn: their angles are periodic for distances and steps.
-PERIODIC = np.array([hi - lo >= TAU - 1e-9 for lo, hi in UR5E_LIMITS])
+# Joints whose range is wider than a full turn: periodic for distances and steps.
+PERIODIC = np.array(PERIODIC_JOINTS)
 EDGE_STEP = 0.05  # rad: the largest joint move between checked configurations of a segment
 _LOWER, _UPPER = np.array(UR5E_LIMITS).T  # the joint limits
 _LO = np.where(PERIODIC, -np.pi, _LOWER)  # where random configurations are drawn

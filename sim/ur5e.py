@@ -31,6 +31,11 @@ UR5E_DH = DH(
 # Joint ranges of the UR5e (all joints +-360 degrees; the elbow is limited by self-collision
 # to about +-180 degrees in practice, which is what we allow).
 UR5E_LIMITS = ((-2 * np.pi, 2 * np.pi),) * 2 + ((-np.pi, np.pi),) + ((-2 * np.pi, 2 * np.pi),) * 3
+# Joints whose range is wider than one turn: q and q + 2 pi are the same arm, reachable both
+# ways, so distances and posture pulls take such a joint the short way round.  The elbow's
+# range is exactly one turn between hard stops: -pi and pi are the same angle but the arm
+# cannot pass from one to the other, so it is not periodic.
+PERIODIC_JOINTS = tuple(hi - lo > 2 * np.pi + 1e-9 for lo, hi in UR5E_LIMITS)
 LINK_RADIUS = (0.06, 0.054, 0.045, 0.04, 0.04, 0.035)
 JOINT_NAMES = tuple(f"joint{i + 1}" for i in range(6))
 

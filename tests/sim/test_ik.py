@@ -142,6 +142,14 @@ def test_posture_distance_wraps_full_turn_joints() -> None:
     assert posture_distance(elbow[None], HOME_Q)[0] == pytest.approx(0.5)
 
 
+def test_posture_distance_takes_the_elbow_between_its_stops() -> None:
+    # The elbow's range is one turn between hard stops: from -3 to 3 rad the arm must swing
+    # through 0 (6 rad), not cross the stop at +-pi (0.28 rad).
+    q, posture = HOME_Q.copy(), HOME_Q.copy()
+    q[2], posture[2] = -3.0, 3.0
+    assert posture_distance(q[None], posture)[0] == pytest.approx(6.0)
+
+
 def test_track_poses_with_posture_is_continuous_and_drifts_to_it(kin, scene) -> None:
     p0, u0 = scene.clamp_pose(HOME_Q)
     steps = np.linspace(0.0, 0.1, 21)[:, None]  # 5 mm apart

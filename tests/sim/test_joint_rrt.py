@@ -36,6 +36,14 @@ def test_wrapped_delta_takes_periodic_joints_the_short_way() -> None:
     np.testing.assert_array_equal(d[:, ~PERIODIC], (b - a)[:, ~PERIODIC])  # the elbow
 
 
+def test_only_joints_wider_than_a_turn_are_periodic() -> None:
+    # The elbow (-pi, pi) has hard stops one turn apart: crossing +-pi is not a short way round.
+    assert PERIODIC.tolist() == [True, True, False, True, True, True]
+    a, b = np.zeros(6), np.zeros(6)
+    a[2], b[2] = -3.0, 3.0
+    assert wrapped_delta(a, b)[2] == pytest.approx(6.0)
+
+
 def test_paths_join_the_ends_without_contact(scene) -> None:
     rng = np.random.default_rng(4)
     for seed in range(3):
