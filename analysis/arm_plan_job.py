@@ -6,8 +6,9 @@ configuration, and plans the chosen ones with one method:
 
 - ``learned``: TO + the run's learned task (:func:`~cbnirl.inference.arm_plan.plan_task`):
   TO+CBN-IRL for a CBN-IRL run, TO+BN-IRL for a BN-IRL run (the same code; BN-IRL's task has no
-  constraints). The task is the posterior mode with rule ``"own+entry"`` (each partition's own
-  observations, and an entry leg where the demonstration enters a band late).
+  constraints). The task is the posterior mode with rule ``"own+stretch"`` (each partition's own
+  constraint, or, for an unconstrained one, the constraint most of the way to its subgoal held;
+  and an entry leg where the demonstration enters a band late).
 - ``human``: TO + the hand-written far-end goal (:func:`~cbnirl.inference.arm_plan.plan_far_end`).
 - ``maxent``: TO + a MaxEnt reward on the tool features (:mod:`cbnirl.inference.arm_maxent`),
   fitted on the run's demonstration or read from a file.
@@ -41,7 +42,7 @@ from cbnirl.sim.pipe_world import PipeWorld, load_pipe_world, pipe_world
 from cbnirl.sim.tool_space import split
 
 METHODS = ("learned", "human", "maxent", "dijkstra")
-LEG_RULE = "own+entry"  # the arm's rule: entry legs into bands the demonstration enters late
+LEG_RULE = "own+stretch"  # the arm's rule: see cbnirl.inference.task.own_legs
 DEFAULT_N_STATES = 5000  # roadmap states of Dijkstra without a run (ToolRoadmapConfig's default)
 TASK_FN = "cbnirl.analysis.arm_plan_job:plan_initial_poses"
 

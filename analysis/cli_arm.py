@@ -19,6 +19,13 @@ ARM_METHOD = "cbnirl-subsets"
 # Parallel tempering by default on the arm: without it, chains stay in the partition structure
 # they start in (R-hat 3 on the number of subgoals, straight pipe); with it they agree.
 ARM_TEMPERING = "1,0.5,0.25,0.1"
+# Rationality of the Boltzmann policy on the arm. Q* = gamma**(h - 1) at h hops from a subgoal,
+# so the log-likelihood margin of one hop is alpha (1 - gamma) gamma**(h - 1): with gamma 0.95
+# and the straight pipe's demonstration 40 hops long, alpha 100 gives 0.7-1.5 nats over most
+# of it, too little to tell which subgoal an action heads for, and partitions then take
+# observations from all over the demonstration (at eta 10: 0/100 on multibend). Alpha 1000
+# gives 7-15 nats (measured on 12 poses per pipe: eta 10 multibend 12/12).
+ARM_ALPHA = 1000.0
 
 
 TEMPERING_HELP = (
@@ -73,7 +80,7 @@ def add_arm_parser(sub: argparse._SubParsersAction) -> None:
         help=f"model variant ({ARM_METHOD}); one of {', '.join(sorted(REGISTRY))}",
     )
     fit.add_argument("--eta", type=float, default=0.001, help="partition concentration (0.001)")
-    fit.add_argument("--alpha", type=float, default=100.0, help="rationality (100)")
+    fit.add_argument("--alpha", type=float, default=ARM_ALPHA, help=f"rationality ({ARM_ALPHA:g})")
     fit.add_argument("--seed", type=int, default=0, help="seed of roadmap and sampler (0)")
     fit.add_argument("--n-states", type=int, default=5000, help="roadmap states (5000)")
     fit.add_argument("--truncation", type=int, default=10, help="most partitions, K (10)")
@@ -180,7 +187,7 @@ def _cmd_show(args: argparse.Namespace) -> int:
 def arm_fit_config(
     method: str = ARM_METHOD,
     eta: float = 0.001,
-    alpha: float = 100.0,
+    alpha: float = ARM_ALPHA,
     truncation: int = 10,
     chains: int = 4,
     warmup: int = 500,

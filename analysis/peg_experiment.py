@@ -1,10 +1,11 @@
 """The screwdriver-insertion experiment (paper Sec. 4-5, Fig. 5 left) as sweep tasks.
 
 Training (:func:`peg_fit`): CBN-IRL or BN-IRL on the expert demonstration of a pegboard, with the
-clamp task's sampler defaults (``cbnirl arm fit``: eta 0.001, alpha 100, K = 10, parallel
-tempering 1, 0.5, 0.25, 0.1) and the insertion task's tool roadmap
-(:func:`~cbnirl.sim.peg_world.peg_roadmap_config`). Testing (:func:`peg_test`): from initial
-tool poses on a (new) pegboard, every learned task is replayed as
+clamp task's sampler settings (eta 0.001, K = 10, parallel tempering 1, 0.5, 0.25, 0.1) but
+alpha 100, the clamp's default before it became 1000 (the screwdriver's results are of alpha
+100; ``cbnirl.analysis.cli_arm.ARM_ALPHA`` says why the clamp's changed), and the insertion
+task's tool roadmap (:func:`~cbnirl.sim.peg_world.peg_roadmap_config`). Testing
+(:func:`peg_test`): from initial tool poses on a (new) pegboard, every learned task is replayed as
 :func:`~cbnirl.inference.pipe_replay.predict_pipe` replays it, and scored by
 :func:`peg_metrics`. Plain JSON-able arguments in, a JSON-able dict out, everything seeded; the
 paper_repro script only lists tasks and summarises their results.

@@ -22,7 +22,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from cbnirl.analysis.arm_plan_job import run_digest, summarise  # noqa: E402
+from cbnirl.analysis.arm_plan_job import LEG_RULE, run_digest, summarise  # noqa: E402
 
 PIPES = ("straight", "bend90", "bend180", "multibend")
 MODELS = {"bnirl": "bnirl", "cbnirl": "cbnirl-subsets"}  # Table 1 name -> model variant
@@ -56,6 +56,7 @@ def fit_key(method: str, eta: float | None = None) -> str:
 def fit_task(
     method: str, eta: float, seed: int, run_dir: str, n_states: int = 5000, chains: int = 4,
     warmup: int = 500, samples: int = 3000, truncation: int = 20, tempering: str = "1,0.5,0.25,0.1",
+    alpha: float | None = None,
 ) -> dict[str, Any]:  # fmt: skip
     """Fit ``method`` (``cbnirl`` or ``bnirl``) on the straight pipe's expert demonstration and
     save the run (with its report) to ``run_dir``, replacing one that is there.
@@ -66,7 +67,7 @@ def fit_task(
         The fit's subgoal count and posterior summary, ``run_dir`` and the digest of its
         ``mode.json`` (:func:`~cbnirl.analysis.arm_plan_job.run_digest`).
     """
-    from cbnirl.analysis.cli_arm import arm_fit_config, fit_arm
+    from cbnirl.analysis.cli_arm import ARM_ALPHA, arm_fit_config, fit_arm
     from cbnirl.analysis.report import write_report
     from cbnirl.analysis.run import save_run
     from cbnirl.inference.task import task_from_mode
@@ -75,18 +76,20 @@ def fit_task(
     if method not in MODELS:
         raise ValueError(f"method: expected one of {tuple(MODELS)}, got {method!r}")
     t0 = time.perf_counter()
+    alpha = ARM_ALPHA if alpha is None else alpha
     cfg = arm_fit_config(
-        MODELS[method], eta, truncation=truncation, chains=chains, warmup=warmup,
+        MODELS[method], eta, alpha=alpha, truncation=truncation, chains=chains, warmup=warmup,
         samples=samples, seed=seed, tempering=tempering,
     )  # fmt: skip
     run = fit_arm(load_pipe_world("straight"), None, cfg, n_states, progress=False)
     save_run(run, run_dir, force=True, report=write_report)
     mode = run.result.mode
-    task = task_from_mode(run.problem, run.layout, mode, "own+entry")
+    task = task_from_mode(run.problem, run.layout, mode, LEG_RULE)
     return {
         "method": method,
         "fit_method": MODELS[method],
         "eta": eta,
+        "alpha": alpha,
         "n_subgoals": len(mode.partitions),
         "replayed_partitions": len(task.partitions),
         "constrained_partitions": int(sum(p.columns.size > 0 for p in task.partitions)),

@@ -67,25 +67,40 @@ def subgoal_positions(problem: Problem) -> np.ndarray:
     return np.asarray([first.get(int(s), len(obs)) for s in problem.subgoals], dtype=np.int64)
 
 
-LEG_RULES = ("majority", "own", "own+entry")
+LEG_RULES = ("majority", "own", "own+entry", "own+stretch")
 
 
-def own_legs(problem: Problem, mode: Mode) -> list[ReplayLeg]:
+def own_legs(problem: Problem, mode: Mode, stretch: bool = False) -> list[ReplayLeg]:
     """The mode's subgoals in demonstration order, each with its own partition's constraint and
-    members (rule ``"own"``).
+    members (rule ``"own"``); with ``stretch``, a subgoal whose partition is unconstrained takes
+    the constraint most of its stretch held instead (rule ``"own+stretch"``).
 
     For the arm's trajectory optimisation: a partition's band (the co-axial one of the clamp
     task, say) holds on the observations it owns, even where they are a minority of a stretch,
     and the planner enters a band before holding it (:mod:`cbnirl.inference.arm_plan`).
+
+    Why ``stretch``: partitions interleave, and an unconstrained partition may own a subgoal far
+    along the demonstration while a banded one owns most of the way there (measured at alpha
+    1000, eta 1e-3: an unconstrained subgoal 82% along the pipe, the co-axial partition holding
+    the stretch before it). Its own rule replays that stretch as a free leg, which leaves the
+    band's work (following a bend) to the trajectory optimiser alone.
     """
     pos = subgoal_positions(problem)
     rows = np.asarray([row for _, row in mode.partitions])
-    legs, seen = [], set()
+    legs, seen, start = [], set(), 0
     for j in sorted(range(len(mode.partitions)), key=lambda j: (pos[mode.partitions[j][0]], j)):
         g, row = mode.partitions[j]
         if int(g) in seen:
             continue
         seen.add(int(g))
+        way = np.arange(start, max(start, int(pos[g])))
+        start = max(start, int(pos[g]))
+        if stretch and row == 0 and way.size:
+            counts = np.bincount(rows[mode.assignment[way]], minlength=int(rows.max()) + 1)
+            row = int(np.argmax(counts))
+            if row != 0:
+                legs.append(ReplayLeg(int(g), row, way[rows[mode.assignment[way]] == row]))
+                continue
         members = np.flatnonzero(rows[mode.assignment] == row)
         legs.append(ReplayLeg(int(g), int(row), members))
     return legs
@@ -152,18 +167,28 @@ def _in_band(features: np.ndarray, part: LearnedPartition) -> bool:
     return bool(np.all(np.abs(features[part.columns] - part.mean) <= part.zeta))
 
 
-def _entry(problem: Problem, part: LearnedPartition, members: np.ndarray):
-    """An unconstrained partition to where the demonstration entered ``part``'s band: the first
-    of its observations inside the band (rule ``"own+entry"``); None if none is."""
-    states = np.asarray(problem.obs_states)[np.sort(members)]
-    inside = np.all(
-        np.abs(problem.features[states][:, part.columns] - part.mean) <= part.zeta, axis=1
-    )
-    if not inside.any():
-        return None
-    features = np.asarray(problem.features[states[int(np.argmax(inside))]], float)
-    empty = np.zeros(0)
-    return LearnedPartition(features, np.zeros(0, np.int64), empty, empty, empty)
+def _entry(problem: Problem, part: LearnedPartition, stretch: np.ndarray, members: np.ndarray):
+    """An unconstrained partition to where the demonstration entered ``part``'s band (rule
+    ``"own+entry"``): the first observation of ``stretch`` (the demonstration from the previous
+    leg's subgoal to this one's) inside the band; failing that, the first of the partition's own
+    ``members`` inside it; None if neither is.
+
+    Why the stretch first: a partition may own observations scattered over the demonstration
+    (at large eta, measured: a co-axial partition whose first own observation lay 60% along a
+    pipe the demonstration had entered at 0%); its first member in the band is then far past
+    where the band began, and the unconstrained entry leg would have to do the band's work.
+    """
+    obs = np.asarray(problem.obs_states)
+    for picks in (np.sort(stretch), np.sort(members)):
+        states = obs[picks]
+        inside = np.all(
+            np.abs(problem.features[states][:, part.columns] - part.mean) <= part.zeta, axis=1
+        )
+        if inside.any():
+            features = np.asarray(problem.features[states[int(np.argmax(inside))]], float)
+            empty = np.zeros(0)
+            return LearnedPartition(features, np.zeros(0, np.int64), empty, empty, empty)
+    return None
 
 
 def task_from_mode(
@@ -187,19 +212,25 @@ def task_from_mode(
     """
     if rule not in LEG_RULES:
         raise ValueError(f"rule: expected one of {LEG_RULES}, got {rule!r}")
-    legs = replay_legs(problem, mode) if rule == "majority" else own_legs(problem, mode)
+    legs = (
+        replay_legs(problem, mode)
+        if rule == "majority"
+        else own_legs(problem, mode, stretch=rule == "own+stretch")
+    )
     parts = []
     before = np.asarray(problem.features[np.asarray(problem.obs_states)[0]], float)
+    pos, start = subgoal_positions(problem), 0
     for leg in legs:
         part = _partition(problem, layout, leg.subgoal, leg.row, leg.members)
         # The band is entered first where the leg starts outside it in the demonstration.
         outside = part.columns.size and not _in_band(before, part)
-        if rule == "own+entry" and outside:
-            entry = _entry(problem, part, leg.members)
+        end = max(start, int(pos[leg.subgoal]))
+        if rule in ("own+entry", "own+stretch") and outside:
+            entry = _entry(problem, part, np.arange(start, end), leg.members)
             if entry is not None:
                 parts.append(entry)
         parts.append(part)
-        before = part.subgoal_features
+        before, start = part.subgoal_features, end
     parts = tuple(parts)
     # The closing leg (used only if the replay ends short of the goal): the training goal under
     # the constraint of the demonstration's last observation.

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from cbnirl.analysis.arm_plan_job import TASK_FN, file_sha256
-from cbnirl.analysis.cli_arm import ARM_TEMPERING
+from cbnirl.analysis.cli_arm import ARM_ALPHA, ARM_TEMPERING
 from cbnirl.analysis.io import atomic_savefig, atomic_write_json, atomic_write_text
 from cbnirl.analysis.scripts import (
     FitSettings,
@@ -62,6 +62,7 @@ class Args(FitSettings):
     methods: tuple[str, ...] = ROWS  # human, maxent, bnirl, cbnirl, dijkstra
     chunk: int = 10  # poses per plan task
     tempering: str = ARM_TEMPERING  # the arm's default (`cbnirl arm fit`)
+    alpha: float = ARM_ALPHA  # the arm's default rationality (see cli_arm.ARM_ALPHA)
     maxent_iterations: int = 400  # Adam steps of the MaxEnt fit (the 2D baselines' default)
     seed: int = 0  # fits
     pose_seed: int = 0  # initial poses; pose k's roadmaps are seeded pose_seed + k
@@ -105,7 +106,8 @@ def rows_of(args: Args) -> list[tuple[str, float | None]]:
 
 
 def fit_tasks(args: Args) -> list[Task]:
-    sampler = {**fit_kwargs(args), "tempering": args.tempering, "seed": args.seed}
+    sampler = {**fit_kwargs(args), "tempering": args.tempering, "alpha": args.alpha,
+               "seed": args.seed}  # fmt: skip
     return [
         Task(
             fit_key(m, eta),
@@ -220,12 +222,12 @@ def main(argv: list[str] | None = None) -> int:
     note = (
         f"{args.n_poses} initial poses per pipe (seed {args.pose_seed}); fits on the straight "
         f"pipe's expert demonstration, {args.n_states}-state tool-pose roadmaps, {args.chains} "
-        f"chains x {args.samples} draws, tempering {args.tempering}. Success: every leg "
-        "converged and collision free (dense check), the far end reached, the pipe threaded "
-        "through the ring. Subgoals: of the posterior mode."
+        f"chains x {args.samples} draws, tempering {args.tempering}, alpha {args.alpha:g}. "
+        "Success: every leg converged and collision free (dense check), the far end reached, "
+        "the pipe threaded through the ring. Subgoals: of the posterior mode."
     )
     atomic_write_text(args.results / "table1.md", markdown(rows, args.pipes, note))
-    keep = ("method", "fit_method", "eta", "n_subgoals", "replayed_partitions",
+    keep = ("method", "fit_method", "eta", "alpha", "n_subgoals", "replayed_partitions",
             "constrained_partitions", "truncation_hits", "count_distribution",
             "seconds")  # fmt: skip
     summary = {

@@ -203,6 +203,55 @@ def test_replay_legs_visit_every_subgoal_once_in_demonstration_order() -> None:
     assert legs[0].members.size == 0 and all(leg.row == 0 for leg in legs)
 
 
+def test_an_entry_leg_ends_where_the_demonstration_entered_the_band() -> None:
+    # Ten observations; feature 0 is in the band (|f - 0| <= 0.1) from observation 3 on,
+    # feature 1 says which observation a state is. The band's partition (subgoal 9, row 1) owns
+    # observations scattered from the start, its first member in the band being 7; the
+    # demonstration entered the band at 3, on the way from subgoal 2. The entry leg ends at 3.
+    from types import SimpleNamespace
+
+    from cbnirl.inference.task import task_from_mode
+    from cbnirl.models.layout import ConstraintLayout
+
+    f = np.stack([np.r_[np.ones(3), np.zeros(8)], np.arange(11.0)], axis=1)
+    problem = SimpleNamespace(
+        obs_states=np.arange(10), subgoals=np.arange(11), features=f,
+        candidate_features=np.array([0]), feature_grid=np.zeros((1, 1)), zeta=np.array([0.1]),
+        feature_names=("band", "index"), gamma=0.95, p_success=1.0,
+    )  # fmt: skip
+    layout = ConstraintLayout("all", 1, np.array([[0], [1]]), np.array([[False], [True]]),
+                              np.array([-1, 0]))  # fmt: skip
+    owner = np.array([1, 1, 0, 0, 0, 0, 0, 1, 1, 0])
+    mode = Mode(((2, 0), (9, 1)), owner, 1.0, 1.0, {2: 1.0})
+    task = task_from_mode(problem, layout, mode, "own+entry")
+    assert [p.columns.tolist() for p in task.partitions] == [[], [], [0]]
+    assert task.partitions[1].subgoal_features.tolist() == [0.0, 3.0]
+    # Where the stretch never enters the band, the partition's own first member in it does.
+    f[3:7, 0] = 1.0
+    owner[7:9] = 0
+    owner[9] = 1
+    mode = Mode(((2, 0), (6, 1)), owner, 1.0, 1.0, {2: 1.0})
+    task = task_from_mode(problem, layout, mode, "own+entry")
+    assert task.partitions[1].subgoal_features.tolist() == [0.0, 9.0]
+
+
+def test_own_stretch_gives_an_unconstrained_subgoal_the_band_of_its_way() -> None:
+    # Partition 0 (row 0) owns subgoal 6 and observations 0, 1, 6; partition 1 (row 2) owns the
+    # end and observations 2..5 and 7, 8. The way to subgoal 6 (0..5) is mostly row 2.
+    from cbnirl.inference.task import own_legs
+
+    mode = Mode(((6, 0), (9, 2)), np.array([0, 0, 1, 1, 1, 1, 0, 1, 1]), 1.0, 1.0, {2: 1.0})
+    own = own_legs(_toy_problem(9), mode)
+    assert [(leg.subgoal, leg.row) for leg in own] == [(6, 0), (9, 2)]
+    legs = own_legs(_toy_problem(9), mode, stretch=True)
+    assert [(leg.subgoal, leg.row) for leg in legs] == [(6, 2), (9, 2)]
+    assert legs[0].members.tolist() == [2, 3, 4, 5]  # the way's observations of that row
+    assert legs[1].members.tolist() == own[1].members.tolist()  # a banded partition keeps its own
+    # A way mostly unconstrained keeps the subgoal unconstrained.
+    mode = Mode(((6, 0), (9, 2)), np.array([0, 0, 0, 0, 1, 1, 0, 1, 1]), 1.0, 1.0, {2: 1.0})
+    assert own_legs(_toy_problem(9), mode, stretch=True)[0].row == 0
+
+
 def test_each_stretch_takes_the_constraint_of_the_partitions_that_own_it() -> None:
     mode = Mode(((3, 1), (4, 2)), np.array([0, 0, 0, 1]), 1.0, 1.0, {2: 1.0})
     legs = replay_legs(_toy_problem(4), mode)
