@@ -20,7 +20,6 @@ from cbnirl.sim.arm_scene import (
     save_png,
 )
 from cbnirl.sim.ik import solve_ik, tool_forward
-from cbnirl.sim.kinematics import ArmKinematics
 from cbnirl.sim.pipes import BUILTIN_PIPES, load_pipe
 from cbnirl.sim.ur5e import UR5E_LIMITS, ur5e_mjcf
 
@@ -30,11 +29,6 @@ torch.set_num_threads(1)
 @pytest.fixture(scope="module")
 def scene() -> ArmScene:
     return ArmScene(load_pipe("straight"))
-
-
-@pytest.fixture(scope="module")
-def kin() -> ArmKinematics:
-    return ArmKinematics()
 
 
 def _configs(seed: int, n: int) -> np.ndarray:

@@ -27,11 +27,6 @@ torch.set_num_threads(1)
 
 
 @pytest.fixture(scope="module")
-def kin() -> ArmKinematics:
-    return ArmKinematics()
-
-
-@pytest.fixture(scope="module")
 def scene() -> ArmScene:
     return ArmScene()
 

@@ -36,11 +36,6 @@ STRAIGHT_CONSTRAINTS = (("centre_alignment", 0.0, 0.01), ("relative_orientation"
 
 
 @pytest.fixture(scope="module")
-def kin() -> ArmKinematics:
-    return ArmKinematics()
-
-
-@pytest.fixture(scope="module")
 def straight():
     """The straight pipe, its scene, and the clamp threaded at the opening (q0 by IK)."""
     pipe = load_pipe("straight")

@@ -11,7 +11,6 @@ import torch
 
 from cbnirl.sim.arm_scene import HOME_Q, ArmScene
 from cbnirl.sim.ik import solve_ik
-from cbnirl.sim.kinematics import ArmKinematics
 from cbnirl.sim.pipes import PIPE_FEATURES, load_pipe
 from cbnirl.sim.sqp import leg_context, plan_leg
 from cbnirl.sim.sqp_problem import FeatureCost, LegProblem, SQPConfig
@@ -22,11 +21,6 @@ from cbnirl.sim.tool_features_torch import feature_values
 torch.set_num_threads(1)  # also proxsuite's OpenMP threads (shared runtime)
 
 WEIGHTS = np.array([-0.7, 1.5, 2.0, 3.0])  # one per PIPE_FEATURES, every sign and size
-
-
-@pytest.fixture(scope="module")
-def kin() -> ArmKinematics:
-    return ArmKinematics()
 
 
 @pytest.fixture(scope="module")

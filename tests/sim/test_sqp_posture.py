@@ -10,7 +10,6 @@ import torch
 
 from cbnirl.sim.arm_scene import HOME_Q, ArmScene
 from cbnirl.sim.ik import solve_ik, tool_forward
-from cbnirl.sim.kinematics import ArmKinematics
 from cbnirl.sim.pipes import load_pipe
 from cbnirl.sim.sqp import leg_context, plan_leg
 from cbnirl.sim.sqp_problem import LegProblem, SQPConfig
@@ -18,11 +17,6 @@ from cbnirl.sim.sqp_qp import cost_gradient, cost_hessian, merit, model_merit, t
 from cbnirl.sim.sqp_rows import evaluate_rows
 
 torch.set_num_threads(1)  # also proxsuite's OpenMP threads (shared runtime)
-
-
-@pytest.fixture(scope="module")
-def kin() -> ArmKinematics:
-    return ArmKinematics()
 
 
 @pytest.fixture(scope="module")
