@@ -31,6 +31,7 @@ from cbnirl.sim.arm_scene import HOME_Q, ArmScene
 from cbnirl.sim.ik import solve_ik
 from cbnirl.sim.kinematics import ArmKinematics
 from cbnirl.sim.pipes import load_pipe
+from cbnirl.sim.proxqp import is_plain_build
 from cbnirl.sim.sqp import LegProblem, SQPConfig, plan_leg
 
 OUT = Path("benchmarks/results/bench_sqp.json")
@@ -104,6 +105,7 @@ def bench(args: argparse.Namespace) -> dict[str, Any]:
         rows.append(_row(res, time.perf_counter() - t0))
     return {
         "waypoints": args.waypoints,
+        "proxsuite_build": "plain" if is_plain_build() else "vectorised",
         "seconds": _quantiles([r["seconds"] for r in rows]),
         "iterations": _quantiles([r["iterations"] for r in rows]),
         "qp_solves": _quantiles([r["qp_solves"] for r in rows]),
@@ -116,7 +118,8 @@ def bench(args: argparse.Namespace) -> dict[str, Any]:
 
 def _print(result: dict[str, Any], n: int) -> None:
     s, it, qp = result["seconds"], result["iterations"], result["qp_solves"]
-    print(f"straight-pipe leg, L = {result['waypoints']}, {n} perturbed starts")
+    print(f"straight-pipe leg, L = {result['waypoints']}, {n} perturbed starts, "
+          f"proxsuite {result['proxsuite_build']} build")  # fmt: skip
     print(f"{'quantity':22s} {'median':>8s} {'p90':>8s} {'max':>8s}")
     print(f"{'solve time (s)':22s} {s['median']:8.3f} {s['p90']:8.3f} {s['max']:8.3f}")
     print(f"{'linearisations':22s} {it['median']:8.0f} {it['p90']:8.1f} {it['max']:8.0f}")

@@ -26,8 +26,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-import proxsuite
 
+from cbnirl.sim.proxqp import proxsuite
 from cbnirl.sim.sqp_problem import JOINT_LOWER, JOINT_UPPER
 from cbnirl.sim.sqp_rows import Rows
 

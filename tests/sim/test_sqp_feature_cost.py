@@ -78,10 +78,12 @@ def test_feature_cost_value_and_gradient(kin, straight) -> None:
 
 
 def test_zero_feature_cost_plans_exactly_as_none(kin, straight, monkeypatch) -> None:
-    # proxsuite's answer to one QP can differ in the last bit between calls (measured: 2.6e-16
-    # on identical copies of the data, by where they lie in memory), and the trust region
-    # amplifies that to millimetres. So the plain plan's answers are recorded and replayed: the
-    # zero-cost plan must ask the very same QPs, bit for bit, and then ends bit for bit the same.
+    # proxsuite's vectorised builds can answer one QP differently in the last bit between calls
+    # (measured: 2.6e-16 on identical copies of the data, by where they lie in memory), and the
+    # trust region amplifies that to millimetres. The planner loads the plain build, which does
+    # not (cbnirl.sim.proxqp), but this test does not rely on it. So the plain plan's answers
+    # are recorded and replayed: the zero-cost plan must ask the very same QPs, bit for bit, and
+    # then ends bit for bit the same.
     asked, answers = [], []
     solve = QPSolver.solve
 

@@ -1,0 +1,93 @@
+"""proxsuite's ProxQP from the build that gives the same answer twice.
+
+``import proxsuite`` loads the most vectorised build the CPU has (AVX-512 or AVX2). Measured on
+this project's machine (proxsuite 0.8.0, a dense 158-variable QP with 125 rows and box bounds,
+solved by 20 fresh solver objects with identical data): the AVX-512 build returned 12 identical
+solutions out of 20 and the AVX2 build 14, the others 1 ulp apart (up to 7.5e-16), varying with
+where the solver's buffers happen to be allocated. The SQP's step acceptance amplifies such a
+difference, so the same pose, planned twice in one process, ended up to 0.03 rad apart. The
+plain build (SSE2, always aligned) returned 20 identical solutions in the same time (3.5 ms per
+solve), so the planner loads that build.
+
+The plain build costs time: the benchmark leg (``benchmarks/bench_sqp.py``, L = 20) took a
+median 0.41-0.46 s against the AVX-512 build's 0.32-0.35 s, interleaved runs. Set
+``CBNIRL_PROXSUITE_BUILD=vectorised`` (before the first import) for the faster, last-bit
+irreproducible one.
+
+Only one build may live in a process (their nanobind types clash, and the second aborts it), so
+the loaded build is also registered as ``proxsuite``: a later ``import proxsuite`` (qpsolvers',
+say) gets the same one. Where ``proxsuite`` was imported before this module, that build is used
+as it is.
+
+Hand-written because proxsuite offers no switch for its build choice.
+"""
+
+from __future__ import annotations
+
+import importlib.machinery
+import importlib.util
+import os
+import sys
+from pathlib import Path
+from types import ModuleType
+
+PLAIN_BUILD = "proxsuite_pywrap"
+BUILD_VARIABLE = "CBNIRL_PROXSUITE_BUILD"
+BUILDS = ("plain", "vectorised")
+
+
+def _plain_build() -> ModuleType | None:
+    spec = importlib.util.find_spec("proxsuite")
+    if spec is None or not spec.submodule_search_locations:
+        return None
+    for folder in spec.submodule_search_locations:
+        for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+            path = Path(folder) / f"{PLAIN_BUILD}{suffix}"
+            if path.is_file():
+                name = f"proxsuite.{PLAIN_BUILD}"
+                loader = importlib.machinery.ExtensionFileLoader(name, str(path))
+                mod_spec = importlib.util.spec_from_file_location(name, path, loader=loader)
+                module = importlib.util.module_from_spec(mod_spec)
+                loader.exec_module(module)
+                return module
+    return None
+
+
+def load_proxsuite() -> ModuleType:
+    """The proxsuite module the planner uses: the plain build where it can be loaded first
+    (unless :data:`BUILD_VARIABLE` says ``vectorised``), otherwise whatever ``import proxsuite``
+    gives.
+
+    Raises
+    ------
+    ValueError
+        If :data:`BUILD_VARIABLE` is set to something else than one of :data:`BUILDS`.
+    """
+    if "proxsuite" in sys.modules:
+        return sys.modules["proxsuite"]
+    build = os.environ.get(BUILD_VARIABLE, "plain")
+    if build not in BUILDS:
+        raise ValueError(f"{BUILD_VARIABLE}: expected one of {BUILDS}, got {build!r}")
+    if build == "vectorised":
+        import proxsuite
+
+        return proxsuite
+    # As proxsuite's own __init__ does: numpy first (OpenMP linkage), duplicate OpenMP allowed.
+    import numpy  # noqa: F401
+
+    os.environ.setdefault("KMP_DUPLICATE_LIB_OK", "True")
+    module = _plain_build()
+    if module is None:
+        import proxsuite
+
+        return proxsuite
+    sys.modules["proxsuite"] = sys.modules[module.__name__] = module
+    return module
+
+
+proxsuite = load_proxsuite()
+
+
+def is_plain_build() -> bool:
+    """Whether the planner's proxsuite is the plain (deterministic) build."""
+    return proxsuite.__name__.endswith(PLAIN_BUILD)

@@ -1,0 +1,63 @@
+"""The planner's proxsuite build: the same QP gives the same solution, bit for bit."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+
+from cbnirl.sim.proxqp import is_plain_build
+from cbnirl.sim.sqp_qp import QPData, QPSolver
+
+
+def _random_qp(rng: np.random.Generator, n: int = 158, m: int = 125) -> QPData:
+    # The size of the benchmark leg's QP (L = 20): where the vectorised builds measured
+    # 12 and 14 identical solutions out of 20.
+    a = rng.normal(size=(n, n))
+    c = rng.normal(size=(m, n))
+    return QPData(
+        H=a @ a.T + np.eye(n), g=rng.normal(size=n), C=c, l=np.full(m, -1e20),
+        u=rng.uniform(0.1, 1.0, m), lb=-np.ones(n), ub=np.ones(n),
+    )  # fmt: skip
+
+
+def test_fresh_solvers_return_identical_solutions() -> None:
+    assert is_plain_build()
+    data = _random_qp(np.random.default_rng(11))
+    solutions = [QPSolver(1e-8).solve(data, same_rows=False) for _ in range(20)]
+    assert solutions[0] is not None
+    for x in solutions[1:]:
+        np.testing.assert_array_equal(x, solutions[0])
+
+
+def test_a_later_import_of_proxsuite_gets_the_same_build() -> None:
+    # In a fresh process: the planner first, then proxsuite and qpsolvers (which would load a
+    # second, clashing build if the first were not registered as `proxsuite`).
+    code = (
+        "from cbnirl.sim.proxqp import is_plain_build, proxsuite as planner\n"
+        "import numpy as np, proxsuite, qpsolvers\n"
+        "assert proxsuite is planner and is_plain_build()\n"
+        "x = qpsolvers.solve_qp(np.eye(2), np.ones(2), solver='proxqp')\n"
+        "assert np.allclose(x, -1.0, atol=1e-5), x\n"
+    )
+    run = _in_fresh_process(code)
+    assert run.returncode == 0, run.stderr[-2000:]
+
+
+def _in_fresh_process(code: str, **env: str) -> subprocess.CompletedProcess:
+    import os
+
+    return subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+        env={**os.environ, **env},
+    )  # fmt: skip
+
+
+def test_the_build_is_chosen_by_name_and_a_bad_name_is_refused() -> None:
+    code = "from cbnirl.sim.proxqp import is_plain_build; print(is_plain_build())"
+    fast = _in_fresh_process(code, CBNIRL_PROXSUITE_BUILD="vectorised")
+    assert fast.returncode == 0 and fast.stdout.strip() == "False", fast.stderr[-2000:]
+    bad = _in_fresh_process(code, CBNIRL_PROXSUITE_BUILD="avx9")
+    assert bad.returncode != 0
+    assert "CBNIRL_PROXSUITE_BUILD" in bad.stderr and "avx9" in bad.stderr
