@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import platform
 import subprocess
 from datetime import UTC, datetime
@@ -9,7 +10,12 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-PACKAGES = ("cbnirl", "numpy", "scipy", "jax", "jaxlib", "numpyro", "matplotlib")
+PACKAGES = (
+    "cbnirl", "numpy", "scipy", "jax", "jaxlib", "numpyro", "matplotlib", "torch", "mujoco",
+    "proxsuite",
+)  # fmt: skip
+# cbnirl.sim.proxqp.BUILD_VARIABLE, read here without loading the QP solver (a 2D run has none).
+PROXSUITE_BUILD_VARIABLE = "CBNIRL_PROXSUITE_BUILD"
 
 
 def package_versions(names: tuple[str, ...] = PACKAGES) -> dict[str, str | None]:
@@ -65,6 +71,9 @@ def provenance(config: dict[str, Any], seed: int) -> dict[str, Any]:
         "config": config,
         "seed": seed,
         "versions": package_versions(),
+        # Which proxsuite build the arm planner asks for (its vectorised builds are not
+        # reproducible in the last bit: cbnirl.sim.proxqp).
+        "proxsuite_build": os.environ.get(PROXSUITE_BUILD_VARIABLE, "plain"),
         "python": platform.python_version(),
         "git_commit": git_commit(),
         "created": datetime.now(UTC).isoformat(timespec="seconds"),

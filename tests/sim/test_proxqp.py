@@ -61,3 +61,13 @@ def test_the_build_is_chosen_by_name_and_a_bad_name_is_refused() -> None:
     bad = _in_fresh_process(code, CBNIRL_PROXSUITE_BUILD="avx9")
     assert bad.returncode != 0
     assert "CBNIRL_PROXSUITE_BUILD" in bad.stderr and "avx9" in bad.stderr
+
+
+def test_result_files_record_the_build_by_the_same_variable() -> None:
+    from cbnirl.analysis.provenance import PROXSUITE_BUILD_VARIABLE, provenance
+    from cbnirl.sim.proxqp import BUILD_VARIABLE
+
+    assert PROXSUITE_BUILD_VARIABLE == BUILD_VARIABLE
+    record = provenance({}, 0)
+    assert record["proxsuite_build"] in ("plain", "vectorised")
+    assert record["versions"]["proxsuite"] is not None
