@@ -195,7 +195,9 @@ def task_from_mode(
     problem: Problem, layout: ConstraintLayout, mode: Mode, rule: str = "majority"
 ) -> LearnedTask:
     """The posterior mode as a :class:`LearnedTask`, one partition per leg of
-    :func:`replay_legs` (``rule="majority"``, the default) or :func:`own_legs` (``"own"``).
+    :func:`replay_legs` (``rule="majority"``, the default) or :func:`own_legs` (``"own"``;
+    ``"own+stretch"``, its stretch variant). ``"own+entry"`` and ``"own+stretch"`` put an
+    unconstrained entry leg before a band the previous leg ends outside of (:func:`_entry`).
 
     Parameters
     ----------
