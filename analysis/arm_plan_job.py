@@ -6,9 +6,10 @@ configuration, and plans the chosen ones with one method:
 
 - ``learned``: TO + the run's learned task (:func:`~cbnirl.inference.arm_plan.plan_task`):
   TO+CBN-IRL for a CBN-IRL run, TO+BN-IRL for a BN-IRL run (the same code; BN-IRL's task has no
-  constraints). The task is the posterior mode with rule ``"own+stretch"`` (each partition's own
-  constraint, or, for an unconstrained one, the constraint most of the way to its subgoal held;
-  and an entry leg where the demonstration enters a band late).
+  constraints). The task is the posterior mode with rule ``"own+held"`` (:func:`arm_task`: each
+  partition's own constraint, or, for an unconstrained one, the constraint most of the way to its
+  subgoal held; plus every other band of the mode the demonstration held all the way; and an
+  entry leg where the demonstration enters a band late).
 - ``human``: TO + the hand-written far-end goal (:func:`~cbnirl.inference.arm_plan.plan_far_end`).
 - ``maxent``: TO + a MaxEnt reward on the tool features (:mod:`cbnirl.inference.arm_maxent`),
   fitted on the run's demonstration or read from a file.
@@ -42,7 +43,9 @@ from cbnirl.sim.pipe_world import PipeWorld, load_pipe_world, pipe_world
 from cbnirl.sim.tool_space import split
 
 METHODS = ("learned", "human", "maxent", "dijkstra")
-LEG_RULE = "own+stretch"  # the arm's rule: see cbnirl.inference.task.own_legs
+LEG_RULE = "own+held"  # the arm's rule: see cbnirl.inference.task.held_bands
+# Never carried into a leg by "own+held": the planner holds clearance itself (PlanConfig.margin).
+HELD_EXCLUDE = ("collision",)
 DEFAULT_N_STATES = 5000  # roadmap states of Dijkstra without a run (ToolRoadmapConfig's default)
 TASK_FN = "cbnirl.analysis.arm_plan_job:plan_initial_poses"
 
@@ -104,12 +107,21 @@ def pose_world(base: PipeWorld, state: np.ndarray) -> PipeWorld:
     return pipe_world(base.pipe, np.concatenate([p[0], u[0]]), base.weight)
 
 
+def arm_task(run: Any) -> Any:
+    """The learned task a run of ``cbnirl arm fit`` replays: its posterior mode under the arm's
+    leg rule (:data:`LEG_RULE`, :data:`HELD_EXCLUDE`), a
+    :class:`~cbnirl.inference.task.LearnedTask`."""
+    from cbnirl.inference.task import task_from_mode
+
+    mode = run.result.mode
+    return task_from_mode(run.problem, run.layout, mode, LEG_RULE, HELD_EXCLUDE)
+
+
 def _learned_planner(run: Any, n_states: int | None, seed: int) -> Planner:
     from cbnirl.analysis.arm_predict import pipe_predict_config
     from cbnirl.inference.arm_plan import PlanConfig, plan_task
-    from cbnirl.inference.task import task_from_mode
 
-    task = task_from_mode(run.problem, run.layout, run.result.mode, LEG_RULE)
+    task = arm_task(run)
     extra = {} if n_states is None else {"roadmap_n_states": n_states}
 
     def plan(world, q0, k, scene, kin):
@@ -169,6 +181,7 @@ def pose_record(index: int, plan: TaskPlan, seconds: float, extra: dict) -> dict
         "leg_kinds": [leg.kind for leg in plan.legs],
         "leg_success": [bool(leg.result.success) for leg in plan.legs],
         "leg_sqp_seconds": [float(leg.result.seconds) for leg in plan.legs],
+        "leg_zeta_scale": [float(leg.zeta_scale) for leg in plan.legs],
         **extra,
     }
 
@@ -189,6 +202,7 @@ def _error_record(index: int, exc: Exception, seconds: float) -> dict[str, Any]:
         "leg_kinds": [],
         "leg_success": [],
         "leg_sqp_seconds": [],
+        "leg_zeta_scale": [],
     }
 
 
@@ -209,6 +223,11 @@ def summarise(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
     fails = Counter(failure_kind(r["reason"]) for r in records if not r["success"])
     return {
         "successes": int(sum(r["success"] for r in records)),
+        # successes with a band the planner widened (PlanConfig.widen); records from before
+        # the widening have no scales
+        "widened": int(
+            sum(r["success"] and max(r.get("leg_zeta_scale") or [1.0]) > 1.0 for r in records)
+        ),  # fmt: skip
         "n": len(records),
         "errors": int(sum(bool(r.get("error")) for r in records)),
         "reached_far_end": int(sum(r["reached_far_end"] for r in records)),

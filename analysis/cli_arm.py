@@ -371,7 +371,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     )
     print(f"results: {args.out}")
     line = {"method": args.method, "label": result["label"], "pipe": result["pipe"]}
-    keep = ("successes", "n", "errors", "median_seconds", "median_leg_sqp_seconds")
+    keep = ("successes", "widened", "n", "errors", "median_seconds", "median_leg_sqp_seconds")
     print(json.dumps({**line, **{k: s[k] for k in keep}, "out": str(args.out)}))
     return 0
 

@@ -22,7 +22,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from cbnirl.analysis.arm_plan_job import LEG_RULE, run_digest, summarise  # noqa: E402
+from cbnirl.analysis.arm_plan_job import arm_task, run_digest, summarise  # noqa: E402
 
 PIPES = ("straight", "bend90", "bend180", "multibend")
 MODELS = {"bnirl": "bnirl", "cbnirl": "cbnirl-subsets"}  # Table 1 name -> model variant
@@ -70,7 +70,6 @@ def fit_task(
     from cbnirl.analysis.cli_arm import ARM_ALPHA, arm_fit_config, fit_arm
     from cbnirl.analysis.report import write_report
     from cbnirl.analysis.run import save_run
-    from cbnirl.inference.task import task_from_mode
     from cbnirl.sim.pipe_world import load_pipe_world
 
     if method not in MODELS:
@@ -84,7 +83,7 @@ def fit_task(
     run = fit_arm(load_pipe_world("straight"), None, cfg, n_states, progress=False)
     save_run(run, run_dir, force=True, report=write_report)
     mode = run.result.mode
-    task = task_from_mode(run.problem, run.layout, mode, LEG_RULE)
+    task = arm_task(run)
     return {
         "method": method,
         "fit_method": MODELS[method],
@@ -156,6 +155,7 @@ def table_rows(
             row[pipe] = f"{s['successes']}/{s['n']}"
             row[f"{pipe}_successes"] = s["successes"]
             row[f"{pipe}_n"] = s["n"]
+            row[f"{pipe}_widened"] = s.get("widened", 0)  # successes with a band widened
             known = paper is not None and pipe in PIPES
             row[f"{pipe}_paper"] = f"{paper[PIPES.index(pipe)]}/100" if known else ""
         out.append(row)
@@ -178,10 +178,19 @@ def markdown(rows: list[dict[str, Any]], pipes: tuple[str, ...], note: str) -> s
         + " |"
         for r in rows
     ]
+    widened = [
+        f"{r['method']} {r['eta']} on {p}: {r[f'{p}_widened']}".replace("  ", " ")
+        for r in rows
+        for p in pipes
+        if r.get(f"{p}_widened")
+    ]
+    wide = "Successes with a band the planner widened (PlanConfig.widen): " + (
+        "; ".join(widened) if widened else "none"
+    )
     return "\n".join(
         ["# Table 1: clamp passing, successes from sampled initial poses", "", "This run:", "",
-         head, rule, *ours, "", "The paper (Park et al., CoRL 2019, Table 1):", "", head, rule,
-         *paper, "", note, ""]
+         head, rule, *ours, "", wide, "", "The paper (Park et al., CoRL 2019, Table 1):", "",
+         head, rule, *paper, "", note, ""]
     )  # fmt: skip
 
 

@@ -92,6 +92,12 @@ class PlanConfig:
     max_band_states : banded legs longer than this many replay states are planned in pieces
         (:func:`split_leg`; 0: never).
     seed : seed of the joint-space RRT's random configurations (:func:`_rrt_guess`).
+    widen : a banded leg whose SQP fails from a guess is planned again from that guess with
+        every zeta times ``widen`` before the next guess is tried (1: never). The replay
+        widens a band the roadmap cannot hold (``PredictConfig.relax``); this is the same for
+        the trajectory (measured, bend180 at eta 10: a co-axial leg through the turn stalls at
+        the penalty limit 0.08 rad outside its orientation band from the band's own replay, and
+        converges at 1.5). A plan records each leg's ``zeta_scale``.
     posture_weight : a leg started on the home branch (the ``"home"`` and ``"rrt"`` guesses, and
         the approach of the home-branch retry) is also pulled to end there, by the SQP's cost
         ``posture_weight * ||q_L - q_home||^2`` (``LegProblem.goal_posture``; 0: not pulled).
@@ -109,6 +115,7 @@ class PlanConfig:
     max_band_states: int = 20
     seed: int = 0
     posture_weight: float = 1.0
+    widen: float = 1.5
     sqp: SQPConfig = field(default_factory=SQPConfig)
 
     def validate(self) -> None:
@@ -117,6 +124,8 @@ class PlanConfig:
             raise ValueError(f"init: expected one of {INITS}, got {self.init!r}")
         if self.n_waypoints != 0 and self.n_waypoints < 2:
             raise ValueError(f"n_waypoints: expected 0 or >= 2, got {self.n_waypoints}")
+        if not self.widen >= 1.0:
+            raise ValueError(f"widen: expected a factor >= 1 (1: never widen), got {self.widen}")
 
 
 class PlannedLeg(NamedTuple):
@@ -124,8 +133,9 @@ class PlannedLeg(NamedTuple):
 
     kind: str  # "entry", "band" or "goal"
     goal: np.ndarray  # (6,) the target pose vector
-    constraints: tuple[FeatureConstraint, ...]
+    constraints: tuple[FeatureConstraint, ...]  # as held: zetas times zeta_scale
     result: SQPResult
+    zeta_scale: float = 1.0  # the planner's widening of the band (``PlanConfig.widen``)
 
 
 class TaskPlan(NamedTuple):
@@ -407,12 +417,13 @@ def _plan_spec(
     spec: LegSpec, world, q_now, cfg: PlanConfig, scene, kin, last: bool, approach: bool,
     first: bool = False,
 ):  # fmt: skip
-    """One leg from ``q_now``, from each of :func:`guesses` in turn until one converges. An
-    ``approach`` leg (free, before any band) starts from :func:`_posture_line` instead of the
-    replay."""
+    """One leg from ``q_now``, from each of :func:`guesses` in turn until one converges (a
+    banded leg's guess, again with its band widened: ``PlanConfig.widen``). An ``approach``
+    leg (free, before any band) starts from :func:`_posture_line` instead of the replay.
+    Returns the SQP result and the zeta scale it held."""
     p, u = split(spec.goal, world.weight)
     inits = guesses(spec, cfg, first)
-    result, tried = None, []
+    result, tried, scale = None, [], 1.0
     home = functools.cache(lambda: _home_ik(kin, world, spec, q_now))  # one IK per leg
     for init in inits:
         initial = _initial(kin, world, scene, spec, q_now, cfg, init, approach, home)
@@ -443,7 +454,18 @@ def _plan_spec(
         result = plan_leg(problem, cfg.sqp)
         if result.success or result.reason.startswith("infeasible"):
             break
-    return result
+        if spec.constraints and cfg.widen > 1.0:
+            wide = replace(problem, constraints=widened(spec.constraints, cfg.widen))
+            wide_result = plan_leg(wide, cfg.sqp)
+            if wide_result.success:
+                result, scale = wide_result, cfg.widen
+                break
+    return result, scale
+
+
+def widened(constraints: tuple[FeatureConstraint, ...], factor: float):
+    """The constraints with every zeta times ``factor``."""
+    return tuple(c._replace(zeta=c.zeta * factor) for c in constraints)
 
 
 def plan_specs(
@@ -480,8 +502,9 @@ def _plan_chain(specs, world, q0, cfg: PlanConfig, scene, kin, home_branch: bool
     for i, spec in enumerate(specs):
         last = i == len(specs) - 1
         approach = home_branch and not last and not any(s.constraints for s in specs[: i + 1])
-        result = _plan_spec(spec, world, q_now, cfg, scene, kin, last, approach, i == 0)
-        legs.append(PlannedLeg(spec.kind, spec.goal, spec.constraints, result))
+        result, scale = _plan_spec(spec, world, q_now, cfg, scene, kin, last, approach, i == 0)
+        held = widened(spec.constraints, scale) if scale != 1.0 else spec.constraints
+        legs.append(PlannedLeg(spec.kind, spec.goal, held, result, scale))
         if not result.success:
             reason = (
                 f"leg {len(legs)} ({spec.kind}): {result.reason or 'collision between waypoints'}"

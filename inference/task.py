@@ -55,6 +55,9 @@ class ReplayLeg(NamedTuple):
     subgoal: int  # index into problem.subgoals
     row: int  # Q-table row of the constraint
     members: np.ndarray  # observations of the stretch that carry this row
+    # the demonstration's way to the subgoal: observations from the previous leg's subgoal on
+    # (empty where the subgoal comes no later than the previous one)
+    stretch: np.ndarray = np.zeros(0, dtype=np.int64)
 
 
 def subgoal_positions(problem: Problem) -> np.ndarray:
@@ -67,7 +70,7 @@ def subgoal_positions(problem: Problem) -> np.ndarray:
     return np.asarray([first.get(int(s), len(obs)) for s in problem.subgoals], dtype=np.int64)
 
 
-LEG_RULES = ("majority", "own", "own+entry", "own+stretch")
+LEG_RULES = ("majority", "own", "own+entry", "own+stretch", "own+held")
 
 
 def own_legs(problem: Problem, mode: Mode, stretch: bool = False) -> list[ReplayLeg]:
@@ -99,10 +102,10 @@ def own_legs(problem: Problem, mode: Mode, stretch: bool = False) -> list[Replay
             counts = np.bincount(rows[mode.assignment[way]], minlength=int(rows.max()) + 1)
             row = int(np.argmax(counts))
             if row != 0:
-                legs.append(ReplayLeg(int(g), row, way[rows[mode.assignment[way]] == row]))
+                legs.append(ReplayLeg(int(g), row, way[rows[mode.assignment[way]] == row], way))
                 continue
         members = np.flatnonzero(rows[mode.assignment] == row)
-        legs.append(ReplayLeg(int(g), int(row), members))
+        legs.append(ReplayLeg(int(g), int(row), members, way))
     return legs
 
 
@@ -136,7 +139,7 @@ def replay_legs(problem: Problem, mode: Mode) -> list[ReplayLeg]:
             members = stretch[rows[mode.assignment[stretch]] == row]
         else:
             row, members = own, np.zeros(0, dtype=np.int64)
-        legs.append(ReplayLeg(int(g), row, members))
+        legs.append(ReplayLeg(int(g), row, members, stretch))
         start = max(start, int(pos[g]))
     return legs
 
@@ -191,13 +194,74 @@ def _entry(problem: Problem, part: LearnedPartition, stretch: np.ndarray, member
     return None
 
 
+def mode_bands(problem: Problem, layout: ConstraintLayout, mode: Mode) -> list[LearnedPartition]:
+    """The bands of the mode's constrained partitions, once per constraint row, in partition
+    order (their subgoal and centre are not used: :func:`held_bands`)."""
+    rows = dict.fromkeys(int(row) for _, row in mode.partitions if row != 0)
+    none = np.zeros(0, dtype=np.int64)
+    return [_partition(problem, layout, 0, row, none) for row in rows]
+
+
+def held_bands(
+    problem: Problem,
+    part: LearnedPartition,
+    bands: list[LearnedPartition],
+    stretch: np.ndarray,
+    exclude: tuple[str, ...] = (),
+) -> LearnedPartition:
+    """``part`` with every feature of ``bands`` that it does not constrain and that the
+    demonstration held all along ``stretch`` (the observations of its way), added with that
+    band's mean and zeta, centred where the stretch was (rule ``"own+held"``).
+
+    Why: at large eta the mode splits one co-axial band into partitions that each keep one of its
+    features (measured, alpha 1000, eta 10: ``centre_alignment`` alone to 60% of the straight
+    pipe, then ``relative_orientation`` alone). The demonstration held both all along; replayed
+    one at a time, the centred ring tilts 0.6 rad in a bend, and the next leg starts outside its
+    orientation band (bend180: 25 of 32 failures there). The bands added are the model's own,
+    and the demonstration is the proof that the subgoal can be reached inside them.
+
+    ``exclude``: feature names never added (the arm's ``collision``, which the planner holds
+    as its clearance anyway).
+    """
+    if stretch.size == 0:
+        return part
+    values = problem.features[np.asarray(problem.obs_states)[stretch]]
+    names = tuple(problem.feature_names)
+    cols, mean, zeta, centre = (list(a) for a in (part.columns, part.mean, part.zeta,
+                                                  part.band_centre))  # fmt: skip
+    held = [(int(c), m, z) for band in bands
+            for c, m, z in zip(band.columns, band.mean, band.zeta, strict=True)
+            if c not in cols and names[c] not in exclude
+            and np.all(np.abs(values[:, c] - m) <= z)]  # fmt: skip
+    for c in dict.fromkeys(c for c, _, _ in held):
+        # Of the bands held on one feature, the one whose mean is nearest where the stretch was.
+        at = float(values[:, c].mean())
+        _, m, z = min((h for h in held if h[0] == c), key=lambda h: abs(h[1] - at))
+        cols.append(c)
+        mean.append(m)
+        zeta.append(z)
+        centre.append(float(np.clip(at, m - z, m + z)))
+    if len(cols) == part.columns.size:
+        return part
+    return part._replace(
+        columns=np.asarray(cols, np.int64), mean=np.asarray(mean, float),
+        zeta=np.asarray(zeta, float), centre=np.asarray(centre, float),
+    )  # fmt: skip
+
+
 def task_from_mode(
-    problem: Problem, layout: ConstraintLayout, mode: Mode, rule: str = "majority"
+    problem: Problem,
+    layout: ConstraintLayout,
+    mode: Mode,
+    rule: str = "majority",
+    exclude: tuple[str, ...] = (),
 ) -> LearnedTask:
     """The posterior mode as a :class:`LearnedTask`, one partition per leg of
     :func:`replay_legs` (``rule="majority"``, the default) or :func:`own_legs` (``"own"``;
-    ``"own+stretch"``, its stretch variant). ``"own+entry"`` and ``"own+stretch"`` put an
-    unconstrained entry leg before a band the previous leg ends outside of (:func:`_entry`).
+    ``"own+stretch"``, its stretch variant; ``"own+held"``, that with :func:`held_bands` added
+    to every leg, ``exclude`` passed on). ``"own+entry"``, ``"own+stretch"`` and ``"own+held"``
+    put an unconstrained entry leg before a band the previous leg ends outside of
+    (:func:`_entry`).
 
     Parameters
     ----------
@@ -217,22 +281,22 @@ def task_from_mode(
     legs = (
         replay_legs(problem, mode)
         if rule == "majority"
-        else own_legs(problem, mode, stretch=rule == "own+stretch")
+        else own_legs(problem, mode, stretch=rule in ("own+stretch", "own+held"))
     )
+    bands = mode_bands(problem, layout, mode) if rule == "own+held" else []
     parts = []
     before = np.asarray(problem.features[np.asarray(problem.obs_states)[0]], float)
-    pos, start = subgoal_positions(problem), 0
     for leg in legs:
         part = _partition(problem, layout, leg.subgoal, leg.row, leg.members)
+        part = held_bands(problem, part, bands, leg.stretch, exclude) if bands else part
         # The band is entered first where the leg starts outside it in the demonstration.
         outside = part.columns.size and not _in_band(before, part)
-        end = max(start, int(pos[leg.subgoal]))
-        if rule in ("own+entry", "own+stretch") and outside:
-            entry = _entry(problem, part, np.arange(start, end), leg.members)
+        if rule not in ("majority", "own") and outside:
+            entry = _entry(problem, part, leg.stretch, leg.members)
             if entry is not None:
                 parts.append(entry)
         parts.append(part)
-        before, start = part.subgoal_features, end
+        before = part.subgoal_features
     parts = tuple(parts)
     # The closing leg (used only if the replay ends short of the goal): the training goal under
     # the constraint of the demonstration's last observation.

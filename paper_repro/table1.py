@@ -213,6 +213,11 @@ def main(argv: list[str] | None = None) -> int:
         report = run_sweep(tasks, args.out / "plans", progress=progress, desc="plans", **executor)
     else:
         report = SweepReport(done=0, skipped=0, failures=[], seconds=0.0)
+        if not (args.out / "plans" / "tasks").is_dir():
+            print(f"table1.py: error: --no-plan: {args.out / 'plans'} holds no plan tasks yet, "
+                  "so there is no table to publish (the fits are done and kept)",
+                  file=sys.stderr)  # fmt: skip
+            return 2
     results = planned_results(tasks, args.out / "plans")
     cells = merge((row, t.kwargs["pipe"], results[t.key]) for row, t in keyed if t.key in results)
     rows = table_rows(cells, rows_of(args), args.pipes, fits)

@@ -145,6 +145,24 @@ def test_summary_of_records() -> None:
     assert (s["successes"], s["n"], s["median_seconds"], s["legs"]) == (1, 3, 4.0, 4)
     assert s["median_leg_sqp_seconds"] == 2.25
     assert s["failures"] == {"leg 2 (band): not converged (iteration limit)": 2}
+    assert s["widened"] == 0  # records from before the widening have no scales
+    wide = {**rec, "leg_zeta_scale": [1.0, 1.5]}
+    failed_wide = {**bad, "leg_zeta_scale": [1.5]}  # only successes count
+    assert (
+        summarise([rec, wide, failed_wide, {**rec, "leg_zeta_scale": [1.0, 1.0]}])["widened"] == 1
+    )
+
+
+def test_table1_rows_and_markdown_say_which_successes_were_widened() -> None:
+    from cbnirl.analysis.table1 import markdown, table_rows
+
+    cells = {("cbnirl_eta=10", "bend180"): {"summary": {"successes": 90, "n": 100, "widened": 7}},
+             ("human", "bend180"): {"summary": {"successes": 3, "n": 100}}}  # fmt: skip
+    rows = table_rows(cells, [("human", None), ("cbnirl", 10.0)], ("bend180",), {})
+    assert [r["bend180_widened"] for r in rows] == [0, 7]
+    text = markdown(rows, ("bend180",), "note")
+    assert "widened (PlanConfig.widen): TO+CBN-IRL 10.0 on bend180: 7" in text
+    assert "widened (PlanConfig.widen): none" in markdown(rows[:1], ("bend180",), "note")
 
 
 def test_job_rejects_a_changed_run(run_dir) -> None:

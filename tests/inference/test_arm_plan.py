@@ -241,3 +241,48 @@ def _failed(asked, problem):
     asked.append(problem)
     q = np.zeros((problem.n_waypoints, 6)) if problem.initial is None else problem.initial
     return SQPResult(q, False, None, False, 0, 0, 0.0, 0.0, "not converged (test)", 1.0, 0, None)
+
+
+def test_a_band_leg_that_fails_is_planned_again_widened(task, start, monkeypatch) -> None:
+    """A banded leg whose SQP fails from a guess is planned from the same guess with every zeta
+    times ``widen`` before the next guess; the plan's leg records the scale and the band held."""
+    from cbnirl.inference import arm_plan
+    from cbnirl.inference.pipe_replay import predict_pipe
+    from cbnirl.sim.sqp import SQPResult
+
+    world, q0 = start
+    pred = predict_pipe(task, world, PredictConfig(roadmap=ROADMAP))
+    band = (FeatureConstraint("relative_orientation", 0.05, 0.1),)
+    spec = leg_specs(task, pred)[0]._replace(kind="band", constraints=band, learned=True)
+    zetas = np.array([c.zeta for c in spec.constraints])
+    asked = []
+
+    def wide_enough(problem, config):  # succeeds only with the band 1.5 times as wide
+        asked.append(np.array([c.zeta for c in problem.constraints]))
+        ok = bool(np.all(asked[-1] >= 1.5 * zetas - 1e-12))
+        q = problem.initial if problem.initial is not None else np.tile(q0, (4, 1))
+        return SQPResult(q, ok, None, ok, 1, 1, 0.0, 0.0, "" if ok else "stalled", 1.0, 0, None)
+
+    monkeypatch.setattr(arm_plan, "plan_leg", wide_enough)
+    scene, kin = ArmScene(world.pipe), ArmKinematics()
+    result, scale = arm_plan._plan_spec(spec, world, q0, PlanConfig(), scene, kin, False, False)
+    assert result.success and scale == 1.5
+    np.testing.assert_allclose(asked[0], zetas)  # first as learned, then widened
+    np.testing.assert_allclose(asked[1], 1.5 * zetas)
+    assert len(asked) == 2  # the widened try succeeded: no other guess
+    plan = arm_plan.plan_specs([spec], world, q0, PlanConfig(), scene, kin)
+    assert plan.legs[0].zeta_scale == 1.5
+    np.testing.assert_allclose([c.zeta for c in plan.legs[0].constraints], 1.5 * zetas)
+    asked.clear()  # widen=1: never widened, every guess fails
+    result, scale = arm_plan._plan_spec(
+        spec, world, q0, PlanConfig(widen=1.0), scene, kin, False, False
+    )
+    assert not result.success and scale == 1.0
+    assert all(np.allclose(z, zetas) for z in asked)
+    # A free leg is never widened (it has no band): one SQP run per guess.
+    asked.clear()
+    free = spec._replace(constraints=())
+    arm_plan._plan_spec(free, world, q0, PlanConfig(), scene, kin, False, False)
+    assert all(z.size == 0 for z in asked)
+    with pytest.raises(ValueError, match="widen"):
+        PlanConfig(widen=0.5).validate()

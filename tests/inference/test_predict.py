@@ -321,3 +321,77 @@ def test_the_centre_of_a_learned_band_is_where_the_partition_s_observations_were
         assert part.centre == pytest.approx(np.clip(members.mean(), lo, hi))
     assert task.finish.mean == pytest.approx(second.mean)
     assert task.finish.subgoal_features == pytest.approx(problem.features[problem.subgoals[-1]])
+
+
+def _held_problem():
+    """Ten observations of three features: 0 is the first band's (held from observation 5 on),
+    1 the second band's (held throughout, at 0.02), 2 is named ``collision``."""
+    from types import SimpleNamespace
+
+    f = np.zeros((11, 3))
+    f[:5, 0] = 1.0
+    f[:, 1] = 0.02
+    return SimpleNamespace(
+        obs_states=np.arange(10), subgoals=np.arange(11), features=f,
+        candidate_features=np.array([0, 1, 2]), feature_grid=np.zeros((1, 3)),
+        zeta=np.array([0.1, 0.05, 0.1]), feature_names=("a", "b", "collision"),
+        gamma=0.95, p_success=1.0,
+    )  # fmt: skip
+
+
+def test_own_held_adds_the_bands_the_demonstration_held_on_each_way() -> None:
+    # Rows: 1 constrains feature 0, 2 feature 1, 3 the collision column. Partition 0 (row 1)
+    # owns subgoal 4 and observations 0..3, partition 1 (row 2) the end and 4..9, partition
+    # 2 (row 3) subgoal 7 and no observation. The ways: 0..3 to subgoal 4, 4..6 to 7, 7..8 to
+    # 9. Feature 1's band held all along: added to every leg without it; feature 0's from
+    # observation 5 on: added to the way 7..8 only.
+    from cbnirl.inference.task import task_from_mode
+    from cbnirl.models.layout import ConstraintLayout
+
+    problem = _held_problem()
+    features = np.array([[False] * 3, [True, False, False], [False, True, False],
+                         [False, False, True]])  # fmt: skip
+    layout = ConstraintLayout("all", 3, np.array([[0], [1], [2], [3]]), features,
+                              np.array([-1, 0, 0, 0]))  # fmt: skip
+    owner = np.array([0, 0, 0, 0, 1, 1, 1, 1, 1, 1])
+    mode = Mode(((4, 1), (9, 2), (7, 3)), owner, 1.0, 1.0, {3: 1.0})
+    own = task_from_mode(problem, layout, mode, "own+stretch")
+    held = task_from_mode(problem, layout, mode, "own+held", ("collision",))
+    assert [p.columns.tolist() for p in own.partitions] == [[0], [2], [1]]
+    # The first leg keeps its own band and gains feature 1, centred where its way was.
+    assert [p.columns.tolist() for p in held.partitions] == [[0, 1], [2, 1], [1, 0]]
+    np.testing.assert_allclose(held.partitions[0].zeta, [0.1, 0.05])
+    np.testing.assert_allclose(held.partitions[0].band_centre, [0.1, 0.02])  # own: clipped
+    # Not excluded, the collision column is held too (the way 7..8 has it at 0).
+    every = task_from_mode(problem, layout, mode, "own+held")
+    assert every.partitions[2].columns.tolist() == [1, 0, 2]
+    # A way that leaves a band does not gain it.
+    problem.features[2, 1] = 0.2
+    held = task_from_mode(problem, layout, mode, "own+held", ("collision",))
+    assert held.partitions[0].columns.tolist() == [0]
+
+
+def test_held_bands_take_the_band_nearest_the_way() -> None:
+    from cbnirl.inference.task import LearnedPartition, held_bands
+
+    problem = _held_problem()
+    empty = np.zeros(0)
+    free = LearnedPartition(problem.features[3], np.zeros(0, np.int64), empty, empty, empty)
+
+    def band(mean: float) -> LearnedPartition:
+        return LearnedPartition(problem.features[3], np.array([1]), np.array([mean]),
+                                np.array([0.05]), None)  # fmt: skip
+
+    way = np.arange(0, 10)
+    out = held_bands(problem, free, [band(0.0), band(0.03), band(0.5)], way)
+    assert out.columns.tolist() == [1] and out.mean.tolist() == [0.03]
+    assert held_bands(problem, free, [band(0.5)], way) is free
+    assert held_bands(problem, free, [band(0.03)], np.zeros(0, np.int64)) is free
+
+
+def test_replay_legs_carry_their_stretch() -> None:
+    from cbnirl.inference.task import own_legs
+
+    mode = Mode(((6, 0), (9, 2)), np.array([0, 0, 1, 1, 1, 1, 0, 1, 1]), 1.0, 1.0, {2: 1.0})
+    for legs in (own_legs(_toy_problem(9), mode), replay_legs(_toy_problem(9), mode)):
+        assert [leg.stretch.tolist() for leg in legs] == [list(range(6)), [6, 7, 8]]

@@ -66,3 +66,21 @@ def test_table1_every_row_and_the_filmstrip(
     assert (out / "maxent_reward.json").is_file()
     # 5 rows x 2 pipes x 2 chunks of the 3 poses
     assert len(list((out / "plans" / "tasks").glob("*.json"))) == 20
+
+
+def test_table1_no_plan_without_plans_says_so(tmp_path: Path) -> None:
+    """``--no-plan`` on a sweep folder that never planned: the fits run and are kept, and the
+    script exits 2 naming the empty plans folder instead of a traceback."""
+    out = tmp_path / "runs"
+    args = ["--n-poses", "1", "--pipes", "straight", "--methods", "cbnirl", "--etas", "0.001",
+            "--no-plan", "--no-filmstrip", "--out", str(out), "--results",
+            str(tmp_path / "res"), *TINY_FIT]  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "paper_repro" / "table1.py"), *args],
+        capture_output=True, text=True, cwd=ROOT, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    assert "--no-plan" in proc.stderr and "plans" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert (out / "fits" / "runs" / "cbnirl_eta=0.001" / "mode.json").is_file()
+    assert not (tmp_path / "res").exists()
