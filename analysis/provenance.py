@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import platform
 import subprocess
+import sys
 from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
@@ -16,6 +17,7 @@ PACKAGES = (
 )  # fmt: skip
 # cbnirl.sim.proxqp.BUILD_VARIABLE, read here without loading the QP solver (a 2D run has none).
 PROXSUITE_BUILD_VARIABLE = "CBNIRL_PROXSUITE_BUILD"
+PLAIN_BUILD_MODULE = "proxsuite_pywrap"  # cbnirl.sim.proxqp.PLAIN_BUILD, likewise
 
 
 def package_versions(names: tuple[str, ...] = PACKAGES) -> dict[str, str | None]:
@@ -65,15 +67,27 @@ def git_commit() -> str | None:
         return None
 
 
+def proxsuite_build() -> dict[str, Any]:
+    """Which proxsuite build the arm planner runs on (its vectorised builds are not
+    reproducible in the last bit: :mod:`cbnirl.sim.proxqp`): ``proxsuite_build``, the build
+    loaded in this process where one is (``proxsuite_loaded``), else the one the planner would
+    load. Reading it loads nothing: a 2D run never imports the solver."""
+    module = sys.modules.get("proxsuite")
+    if module is None:
+        return {"proxsuite_build": os.environ.get(PROXSUITE_BUILD_VARIABLE, "plain"),
+                "proxsuite_loaded": False}  # fmt: skip
+    # The plain build is registered as ``proxsuite`` under its own name (cbnirl.sim.proxqp).
+    plain = module.__name__.endswith(PLAIN_BUILD_MODULE)
+    return {"proxsuite_build": "plain" if plain else "vectorised", "proxsuite_loaded": True}
+
+
 def provenance(config: dict[str, Any], seed: int) -> dict[str, Any]:
     """The provenance block of a result file."""
     return {
         "config": config,
         "seed": seed,
         "versions": package_versions(),
-        # Which proxsuite build the arm planner asks for (its vectorised builds are not
-        # reproducible in the last bit: cbnirl.sim.proxqp).
-        "proxsuite_build": os.environ.get(PROXSUITE_BUILD_VARIABLE, "plain"),
+        **proxsuite_build(),
         "python": platform.python_version(),
         "git_commit": git_commit(),
         "created": datetime.now(UTC).isoformat(timespec="seconds"),

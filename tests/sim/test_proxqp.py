@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from cbnirl.sim.proxqp import is_plain_build
 from cbnirl.sim.sqp_qp import QPData, QPSolver
@@ -71,3 +72,37 @@ def test_result_files_record_the_build_by_the_same_variable() -> None:
     record = provenance({}, 0)
     assert record["proxsuite_build"] in ("plain", "vectorised")
     assert record["versions"]["proxsuite"] is not None
+
+
+@pytest.mark.parametrize(
+    ("code", "env", "expected"),
+    [
+        ("", {"CBNIRL_PROXSUITE_BUILD": "plain"}, "plain False"),
+        ("", {"CBNIRL_PROXSUITE_BUILD": "vectorised"}, "vectorised False"),
+        ("import cbnirl.sim.proxqp", {"CBNIRL_PROXSUITE_BUILD": "plain"}, "plain True"),
+        (
+            "import proxsuite; import cbnirl.sim.proxqp",
+            {"CBNIRL_PROXSUITE_BUILD": "plain"},
+            "vectorised True",
+        ),
+    ],
+    ids=["nothing-loaded", "asked-vectorised", "planner-loaded", "proxsuite-first"],
+)
+def test_result_files_record_the_build_that_runs(code: str, env: dict, expected: str) -> None:
+    """Where proxsuite is loaded, the build loaded (a user's own ``import proxsuite`` before the
+    planner's gives the vectorised one); else the one the planner would load, nothing loaded."""
+    show = (
+        "from cbnirl.analysis.provenance import provenance; import sys; r = provenance({}, 0); "
+        "print(r['proxsuite_build'], r['proxsuite_loaded'], 'proxsuite' in sys.modules)"
+    )
+    proc = _in_fresh_process(f"{code}\n{show}" if code else show, **env)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    build, loaded, present = proc.stdout.split()
+    assert f"{build} {loaded}" == expected and present == loaded
+
+
+def test_provenance_names_the_plain_build_as_proxqp_does() -> None:
+    from cbnirl.analysis.provenance import PLAIN_BUILD_MODULE
+    from cbnirl.sim.proxqp import PLAIN_BUILD
+
+    assert PLAIN_BUILD_MODULE == PLAIN_BUILD
