@@ -227,7 +227,7 @@ def summarise(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
         # the widening have no scales
         "widened": int(
             sum(r["success"] and max(r.get("leg_zeta_scale") or [1.0]) > 1.0 for r in records)
-        ),  # fmt: skip
+        ),
         "n": len(records),
         "errors": int(sum(bool(r.get("error")) for r in records)),
         "reached_far_end": int(sum(r["reached_far_end"] for r in records)),

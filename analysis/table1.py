@@ -179,7 +179,8 @@ def markdown(rows: list[dict[str, Any]], pipes: tuple[str, ...], note: str) -> s
         for r in rows
     ]
     widened = [
-        f"{r['method']} {r['eta']} on {p}: {r[f'{p}_widened']}".replace("  ", " ")
+        f"{' '.join(str(x) for x in (r['method'], r['eta']) if x != '')} on {p}: "
+        f"{r[f'{p}_widened']}"
         for r in rows
         for p in pipes
         if r.get(f"{p}_widened")

@@ -288,7 +288,7 @@ def task_from_mode(
     before = np.asarray(problem.features[np.asarray(problem.obs_states)[0]], float)
     for leg in legs:
         part = _partition(problem, layout, leg.subgoal, leg.row, leg.members)
-        part = held_bands(problem, part, bands, leg.stretch, exclude) if bands else part
+        part = held_bands(problem, part, bands, leg.stretch, exclude)
         # The band is entered first where the leg starts outside it in the demonstration.
         outside = part.columns.size and not _in_band(before, part)
         if rule not in ("majority", "own") and outside:
