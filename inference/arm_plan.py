@@ -390,7 +390,8 @@ def guesses(spec: LegSpec, cfg: PlanConfig, first: bool) -> tuple[str, ...]:
     """The initial guesses a leg is planned from, in turn, until one succeeds: ``cfg.init``'s;
     with ``cfg.retry``, then the line for a learned leg (or with ``init="replay"``), and the
     line, the home branch (:func:`_posture_line`) and the joint-space RRT's path to it
-    (:func:`_rrt_guess`) for the ``first`` leg, the one from the initial pose.
+    (:func:`_rrt_guess`) for the ``first`` leg, the one from the initial pose, and for any
+    other approach (a free leg mostly outside the pipe: :func:`is_approach`).
 
     The retry of learned legs: the tracked replay and the line each won on some poses. The
     first leg's: from a random initial pose beside or below the pipe, the replay up to the pipe,
@@ -399,18 +400,28 @@ def guesses(spec: LegSpec, cfg: PlanConfig, first: bool) -> tuple[str, ...]:
     the home posture (bend180, seed 0: 4 of 5 such first legs that failed from the others
     converged from it), for a first leg whose replay runs mostly outside the pipe (the RRT plans
     round the pipe, not through it: along it, it would only add a failing SQP run to a baseline
-    such as TO+BN-IRL at eta 1e-3, one leg through the whole pipe). Other free legs are planned
-    once: a retry there doubled the cost of every failing baseline leg (multibend TO+BN-IRL:
-    16 s a pose).
+    such as TO+BN-IRL at eta 1e-3, one leg through the whole pipe). A task with several
+    subgoals before the pipe (CBN-IRL at eta 10) has approaches after the first leg, and they
+    fail as first legs do (measured, 100 poses each: 4 bend90, 4 bend180 and 3 multibend
+    failures were the second or third leg, colliding or short of its goal; the retries planned
+    10 of them). Free legs along the pipe are planned once: a retry there doubled the cost of
+    every failing baseline leg (multibend TO+BN-IRL: 16 s a pose).
     """
     out = [cfg.init]
-    if cfg.retry and cfg.init != "line" and (spec.learned or cfg.init == "replay" or first):
+    approach = is_approach(spec)
+    retry_first = first or approach
+    if cfg.retry and cfg.init != "line" and (spec.learned or cfg.init == "replay" or retry_first):
         out.append("line")
-    if cfg.retry and first:
+    if cfg.retry and retry_first:
         out.append("home")
-        if 2 * spec.outside >= len(spec.path):  # an approach: the RRT knows nothing of the pipe
+        if approach:  # the RRT knows nothing of the pipe: only round it
             out.append("rrt")
     return tuple(out)
+
+
+def is_approach(spec: LegSpec) -> bool:
+    """A free leg whose replay runs mostly outside the pipe (:func:`in_pipe`)."""
+    return not spec.constraints and 2 * spec.outside >= len(spec.path)
 
 
 def _plan_spec(

@@ -220,6 +220,29 @@ def load_pipe(spec: str | Path) -> Pipe:
 PIPE_FEATURES = ("progress", "distance_from_pipe", "centre_alignment", "relative_orientation")
 
 
+def centerline_tangents(line: np.ndarray) -> np.ndarray:
+    """Unit tangent ``(n, 3)`` at every centre-line point (mean of the adjacent segments)."""
+    seg = np.diff(np.asarray(line, float), axis=0)
+    seg = seg / np.linalg.norm(seg, axis=1, keepdims=True)
+    out = np.vstack([seg[:1], seg[:-1] + seg[1:], seg[-1:]])
+    return out / np.linalg.norm(out, axis=1, keepdims=True)
+
+
+def local_tangents(line: np.ndarray, segment: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """The centre line's direction ``(n, 3)`` at fraction ``t`` of ``segment``: its two end
+    points' tangents (:func:`centerline_tangents`) blended linearly, normalised.
+
+    Continuous along the line. A segment's own direction is not: the built-in bends sample an
+    arc every 8 degrees, so the relative orientation measured against segment directions jumped
+    by up to 0.14 rad where the nearest segment changed, more than a learned band's zeta (0.1
+    rad), and an SQP waypoint across such a switch could not be linearised (measured: multibend
+    legs stalled at the penalty limit on it)."""
+    vt = centerline_tangents(line)
+    t = np.asarray(t, float)[:, None]
+    blend = (1.0 - t) * vt[segment] + t * vt[segment + 1]
+    return blend / np.linalg.norm(blend, axis=1, keepdims=True)
+
+
 def pipe_features(pipe: Pipe, positions: np.ndarray, axes: np.ndarray, start: np.ndarray):
     """The paper's pipe features (Sec. 4) of clamp poses; collision comes from the scene.
 
@@ -240,7 +263,8 @@ def pipe_features(pipe: Pipe, positions: np.ndarray, axes: np.ndarray, start: np
         at the opening, 1 at the far end), distance from the pipe (``d(s, s_pipe) / (d(s_pipe,
         s_0) + d(s_pipe, s))`` with ``s_pipe`` the opening), centre alignment (distance to the
         centre line, metres) and relative orientation (angle between the axis and the local
-        centre-line direction, radians in [0, pi/2]).
+        centre-line direction, radians in [0, pi/2]; the direction is continuous along the
+        line: :func:`local_tangents`).
     """
     p = np.atleast_2d(np.asarray(positions, float))
     u = np.atleast_2d(np.asarray(axes, float))
@@ -250,8 +274,11 @@ def pipe_features(pipe: Pipe, positions: np.ndarray, axes: np.ndarray, start: np
     seg_len = np.linalg.norm(segs[:, 1] - segs[:, 0], axis=1)
     before = np.concatenate([[0.0], np.cumsum(seg_len)])[near.segment]
     along = before + np.linalg.norm(near.point - segs[near.segment, 0], axis=1)
-    tangent = (segs[:, 1] - segs[:, 0]) / seg_len[:, None]
-    cos = np.clip(np.abs(np.einsum("ij,ij->i", u, tangent[near.segment])), 0.0, 1.0)
+    t = np.linalg.norm(near.point - segs[near.segment, 0], axis=1) / np.maximum(
+        seg_len[near.segment], 1e-300
+    )
+    tangent = local_tangents(pipe.centerline, near.segment, np.clip(t, 0.0, 1.0))
+    cos = np.clip(np.abs(np.einsum("ij,ij->i", u, tangent)), 0.0, 1.0)
     opening = pipe.centerline[0]
     d_open = np.linalg.norm(p - opening, axis=1)
     d_start = float(np.linalg.norm(opening - np.asarray(start, float)))

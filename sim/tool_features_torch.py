@@ -35,7 +35,7 @@ import torch
 from cbnirl.sim.geometry import nearest_on_segments, polyline_segments
 from cbnirl.sim.ik import tool_forward
 from cbnirl.sim.kinematics import ArmKinematics
-from cbnirl.sim.pipes import PIPE_FEATURES, Pipe
+from cbnirl.sim.pipes import PIPE_FEATURES, Pipe, centerline_tangents
 
 # The range each feature can take: a bound outside it can never be active (sqp drops it).
 FEATURE_RANGES = {
@@ -55,7 +55,7 @@ class PipeGeometry(NamedTuple):
     step: torch.Tensor  # (m, 3) b - a
     step2: torch.Tensor  # (m,) |b - a|^2
     before: torch.Tensor  # (m,) arc length up to each segment's start
-    tangent: torch.Tensor  # (m, 3) unit directions
+    tangent: torch.Tensor  # (m + 1, 3) unit tangents at the points (pipes.centerline_tangents)
     length: float  # centre-line length
     opening: torch.Tensor  # (3,) centre-line point 0
 
@@ -77,7 +77,7 @@ def pipe_geometry(pipe: Pipe) -> PipeGeometry:
         step=as_t(step),
         step2=as_t(np.maximum(seg_len**2, 1e-300)),
         before=as_t(before),
-        tangent=as_t(step / seg_len[:, None]),
+        tangent=as_t(centerline_tangents(pipe.centerline)),
         length=float(seg_len.sum()),
         opening=as_t(pipe.centerline[0]),
     )
@@ -141,7 +141,9 @@ def pipe_features_torch(
         out["centre_alignment"] = _safe_norm(p - (a + t[:, None] * ab))
     if "relative_orientation" in names:
         unit = u / _safe_norm(u)[:, None]
-        tangent = geo.tangent[seg]
+        # The direction at the foot, continuous along the line (pipes.local_tangents).
+        blend = (1.0 - t)[:, None] * geo.tangent[seg] + t[:, None] * geo.tangent[seg + 1]
+        tangent = blend / _safe_norm(blend)[:, None]
         cos = torch.abs((unit * tangent).sum(dim=1))
         sin = _safe_norm(torch.cross(unit, tangent, dim=1))
         out["relative_orientation"] = torch.atan2(sin, cos)

@@ -19,15 +19,10 @@ from typing import Any, ClassVar
 import numpy as np
 
 from cbnirl.sim.errors import InputError
-from cbnirl.sim.pipes import pipe_features
-from cbnirl.sim.tool_space import ORIENTATION_WEIGHT, embed, interpolate, split, unit
+from cbnirl.sim.pipes import centerline_tangents, pipe_features
+from cbnirl.sim.tool_space import ORIENTATION_WEIGHT, embed, interpolate, split
 
-
-def tangents(line: np.ndarray) -> np.ndarray:
-    """Unit tangent ``(n, 3)`` at every centre-line point (mean of the adjacent segments)."""
-    seg = unit(np.diff(line, axis=0))
-    out = np.vstack([seg[:1], seg[:-1] + seg[1:], seg[-1:]])
-    return unit(out)
+tangents = centerline_tangents  # the worlds' name for it
 
 
 def parse_start(value: Any, weight: float, source: str, error: type[InputError]) -> np.ndarray:

@@ -186,18 +186,26 @@ def test_in_pipe_is_the_pipe_through_the_ring() -> None:
     assert _outside(f) == first and _outside(f[~expected]) == int((~expected).sum())
 
 
-def test_guesses_retry_learned_and_first_legs_only() -> None:
-    from cbnirl.inference.arm_plan import guesses
+def test_guesses_retry_learned_first_and_approach_legs_only() -> None:
+    from cbnirl.inference.arm_plan import guesses, is_approach
 
     path = np.zeros((3, 6))
     free = LegSpec("goal", path[-1], (), path, outside=2)  # an approach: mostly outside
     learned = free._replace(learned=True)
     cfg = PlanConfig()
-    assert guesses(free, cfg, first=False) == ("band",)  # a failing baseline leg: once
-    assert guesses(learned, cfg, first=False) == ("band", "line")
+    # Any approach gets the first leg's retries; a free leg along the pipe (a failing baseline
+    # leg) is planned once.
+    assert is_approach(free) and not is_approach(free._replace(outside=1))
+    assert guesses(free, cfg, first=False) == ("band", "line", "home", "rrt")
+    assert guesses(free._replace(outside=1), cfg, first=False) == ("band",)
+    banded = learned._replace(kind="band", constraints=(FeatureConstraint("progress", 0.5, 0.1),))
+    assert not is_approach(banded) and guesses(banded, cfg, first=False) == ("band", "line")
     assert guesses(free, cfg, first=True) == ("band", "line", "home", "rrt")
     assert guesses(learned, PlanConfig(retry=False), first=True) == ("band",)
-    assert guesses(free, PlanConfig(init="replay"), first=False) == ("replay", "line")
+    assert guesses(free._replace(outside=1), PlanConfig(init="replay"), first=False) == (
+        "replay",
+        "line",
+    )
     assert guesses(free, PlanConfig(init="line"), first=True) == ("line", "home", "rrt")
     along = free._replace(outside=1)  # mostly along the pipe: no RRT round it
     assert guesses(along, cfg, first=True) == ("band", "line", "home")

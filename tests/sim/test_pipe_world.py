@@ -27,12 +27,16 @@ def worlds():
 
 
 def _on_line(line: np.ndarray, rng: np.random.Generator, n: int):
-    """Random points inside the centre line's segments and the unit direction of each segment."""
+    """Random points inside the centre line's segments and the line's direction there: the
+    tangents at the segment's ends (the mean of the segments meeting there), blended."""
     seg = rng.integers(0, len(line) - 1, n)
     t = rng.uniform(0.05, 0.95, (n, 1))
     a, b = line[seg], line[seg + 1]
-    d = (b - a) / np.linalg.norm(b - a, axis=1, keepdims=True)
-    return a + t * (b - a), d
+    units = np.diff(line, axis=0) / np.linalg.norm(np.diff(line, axis=0), axis=1, keepdims=True)
+    at_points = [units[0]] + [units[i - 1] + units[i] for i in range(1, len(units))] + [units[-1]]
+    at_points = np.array([v / np.linalg.norm(v) for v in at_points])
+    d = (1 - t) * at_points[seg] + t * at_points[seg + 1]
+    return a + t * (b - a), d / np.linalg.norm(d, axis=1, keepdims=True)
 
 
 @pytest.mark.parametrize("name", BUILTIN_PIPES)

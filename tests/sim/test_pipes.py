@@ -9,9 +9,12 @@ import pytest
 
 from cbnirl.sim.errors import PipeError
 from cbnirl.sim.pipes import (
+    BEND_RADIUS,
     BUILTIN_PIPES,
     builtin_pipe,
+    centerline_tangents,
     load_pipe,
+    local_tangents,
     pipe_features,
     read_pipe_file,
     rounded_polyline,
@@ -78,12 +81,49 @@ def test_features_on_the_centre_line(name) -> None:
     f = pipe_features(pipe, mid, tangent, start)
     assert np.all(np.diff(f[:, 0]) > 0) and np.all((f[:, 0] > 0) & (f[:, 0] < 1))  # progress
     assert np.allclose(f[:, 2], 0.0, atol=1e-12)  # centre alignment
-    assert np.allclose(f[:, 3], 0.0, atol=1e-6)  # along the pipe: no relative angle
+    at_points = pipe_features(pipe, line, centerline_tangents(line), start)
+    assert np.allclose(at_points[:, 3], 0.0, atol=1e-6)  # along the pipe: no relative angle
     ends = pipe_features(pipe, line[[0, -1]], tangent[[0, -1]], start)
     assert ends[0, 0] == pytest.approx(0.0) and ends[1, 0] == pytest.approx(1.0)
     assert ends[0, 1] == pytest.approx(0.0)  # at the opening: no distance from the pipe
     flipped = pipe_features(pipe, mid, -tangent, start)
     assert np.allclose(flipped, f)  # the ring is symmetric about its axis
+
+
+def _dense_walk(line: np.ndarray, n: int) -> np.ndarray:
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(line, axis=0), axis=1))])
+    t = np.linspace(0.0, s[-1], n)
+    return np.column_stack([np.interp(t, s, line[:, j]) for j in range(3)])
+
+
+@pytest.mark.parametrize("name", ["bend90", "multibend"])
+@pytest.mark.parametrize("offset", [0.0, 0.01])
+def test_relative_orientation_is_continuous_round_bends(name, offset) -> None:
+    # A fixed axis carried along the line (and 1 cm off it): the angle to the local direction
+    # turns with the bend, by about step / bend radius per step, never by a segment's 8 degrees
+    # (0.14 rad). Off the line, on a bend's inner side, the nearest point still skips a little
+    # from one sample segment to the next (1 cm off: 0.02 rad at most).
+    pipe = builtin_pipe(name)
+    walk = _dense_walk(pipe.centerline, 4000) + offset * np.array([0.0, 0.0, 1.0])
+    step = float(np.linalg.norm(np.diff(walk, axis=0), axis=1).max())
+    axis = np.tile(np.array([0.3, 0.2, 1.0]), (len(walk), 1))
+    angle = pipe_features(pipe, walk, axis, walk[0])[:, 3]
+    jump = 3 * step / BEND_RADIUS + (0.03 if offset else 0.0)
+    assert np.abs(np.diff(angle)).max() <= jump
+    # Along the line, against the direction it has there.
+    inner = _dense_walk(pipe.centerline, 4000)
+    ahead = np.diff(inner, axis=0)
+    along = pipe_features(pipe, inner[:-1], ahead, inner[0])[:, 3]
+    assert along.max() < 0.1  # a chord of the 8-degree samples is within 4 degrees of it
+
+
+def test_local_tangents_blend_the_points_tangents() -> None:
+    line = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0]])
+    vt = centerline_tangents(line)
+    assert np.allclose(vt[1], np.array([1.0, 1.0, 0.0]) / np.sqrt(2))
+    got = local_tangents(line, np.array([0, 0, 1]), np.array([0.0, 0.5, 1.0]))
+    half = np.array([1.0 + 1 / np.sqrt(2), 1 / np.sqrt(2), 0.0])
+    assert np.allclose(got, [vt[0], half / np.linalg.norm(half), vt[2]])
 
 
 def test_features_off_the_centre_line() -> None:
