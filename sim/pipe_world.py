@@ -16,9 +16,9 @@ from typing import Any
 import numpy as np
 
 from cbnirl.sim.errors import PipeError
-from cbnirl.sim.pipes import PIPE_FEATURES, Pipe, load_pipe, pipe_from_dict
+from cbnirl.sim.pipes import PIPE_FEATURES, Pipe, centerline_tangents, load_pipe, pipe_from_dict
 from cbnirl.sim.tool_space import ORIENTATION_WEIGHT, embed, split, unit
-from cbnirl.sim.tool_world import ToolWorld, tangents, world_fields, world_start
+from cbnirl.sim.tool_world import ToolWorld, world_fields, world_start
 
 TOOL_FEATURES = (*PIPE_FEATURES, "collision")
 # The default start sits beside the pipe, past its opening, with the clamp turned across it:
@@ -54,7 +54,7 @@ def side_direction(t: np.ndarray) -> np.ndarray:
 
 def default_start(pipe: Pipe, weight: float = ORIENTATION_WEIGHT) -> np.ndarray:
     """The default start pose (beside the pipe near its opening, tilted): ``(6,)``."""
-    c0, t0 = pipe.centerline[0], tangents(pipe.centerline)[0]
+    c0, t0 = pipe.centerline[0], centerline_tangents(pipe.centerline)[0]
     n = side_direction(t0)
     position = c0 + START_ALONG * t0 + START_SIDE * n
     axis = np.cos(START_TILT) * t0 + np.sin(START_TILT) * n

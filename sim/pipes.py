@@ -18,6 +18,7 @@ import numpy as np
 
 from cbnirl.sim.errors import InputError, PipeError
 from cbnirl.sim.geometry import nearest_on_segments, polyline_segments
+from cbnirl.sim.tool_space import unit
 from cbnirl.sim.ur5e import UR5E_DH
 
 # The UR5e's reach is 850 mm from the shoulder axis; keep the tube inside it with a margin.
@@ -222,10 +223,8 @@ PIPE_FEATURES = ("progress", "distance_from_pipe", "centre_alignment", "relative
 
 def centerline_tangents(line: np.ndarray) -> np.ndarray:
     """Unit tangent ``(n, 3)`` at every centre-line point (mean of the adjacent segments)."""
-    seg = np.diff(np.asarray(line, float), axis=0)
-    seg = seg / np.linalg.norm(seg, axis=1, keepdims=True)
-    out = np.vstack([seg[:1], seg[:-1] + seg[1:], seg[-1:]])
-    return out / np.linalg.norm(out, axis=1, keepdims=True)
+    seg = unit(np.diff(np.asarray(line, float), axis=0))
+    return unit(np.vstack([seg[:1], seg[:-1] + seg[1:], seg[-1:]]))
 
 
 def local_tangents(line: np.ndarray, segment: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -273,11 +272,10 @@ def pipe_features(pipe: Pipe, positions: np.ndarray, axes: np.ndarray, start: np
     near = nearest_on_segments(p, segs)
     seg_len = np.linalg.norm(segs[:, 1] - segs[:, 0], axis=1)
     before = np.concatenate([[0.0], np.cumsum(seg_len)])[near.segment]
-    along = before + np.linalg.norm(near.point - segs[near.segment, 0], axis=1)
-    t = np.linalg.norm(near.point - segs[near.segment, 0], axis=1) / np.maximum(
-        seg_len[near.segment], 1e-300
-    )
-    tangent = local_tangents(pipe.centerline, near.segment, np.clip(t, 0.0, 1.0))
+    into = np.linalg.norm(near.point - segs[near.segment, 0], axis=1)  # along the segment
+    along = before + into
+    t = np.clip(into / np.maximum(seg_len[near.segment], 1e-300), 0.0, 1.0)
+    tangent = local_tangents(pipe.centerline, near.segment, t)
     cos = np.clip(np.abs(np.einsum("ij,ij->i", u, tangent)), 0.0, 1.0)
     opening = pipe.centerline[0]
     d_open = np.linalg.norm(p - opening, axis=1)

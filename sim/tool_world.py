@@ -22,8 +22,6 @@ from cbnirl.sim.errors import InputError
 from cbnirl.sim.pipes import centerline_tangents, pipe_features
 from cbnirl.sim.tool_space import ORIENTATION_WEIGHT, embed, interpolate, split
 
-tangents = centerline_tangents  # the worlds' name for it
-
 
 def parse_start(value: Any, weight: float, source: str, error: type[InputError]) -> np.ndarray:
     """A given start ``[x, y, z, ux, uy, uz]`` (position, axis) as a tool pose ``(6,)``.
@@ -126,7 +124,7 @@ class ToolWorld:
     @cached_property
     def tangents(self) -> np.ndarray:
         """Unit tangent at every centre-line point."""
-        return tangents(self.pipe.centerline)
+        return centerline_tangents(self.pipe.centerline)
 
     @property
     def start_position(self) -> np.ndarray:
