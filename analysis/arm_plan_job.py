@@ -181,6 +181,7 @@ def pose_record(index: int, plan: TaskPlan, seconds: float, extra: dict) -> dict
         "leg_kinds": [leg.kind for leg in plan.legs],
         "leg_success": [bool(leg.result.success) for leg in plan.legs],
         "leg_sqp_seconds": [float(leg.result.seconds) for leg in plan.legs],
+        "leg_qp_solves": [int(leg.result.qp_solves) for leg in plan.legs],
         "leg_zeta_scale": [float(leg.zeta_scale) for leg in plan.legs],
         **extra,
     }
@@ -202,6 +203,7 @@ def _error_record(index: int, exc: Exception, seconds: float) -> dict[str, Any]:
         "leg_kinds": [],
         "leg_success": [],
         "leg_sqp_seconds": [],
+        "leg_qp_solves": [],
         "leg_zeta_scale": [],
     }
 

@@ -47,12 +47,22 @@ def _records(plans: Path) -> list[dict[str, Any]]:
 def _stats(records: list[dict[str, Any]]) -> dict[str, Any]:
     poses = [p for r in records for p in r["result"]["poses"]]
     legs = [s for p in poses for s in p["leg_sqp_seconds"]]
+    # QP solves of the legs that converged: how close they come to SQPConfig.max_qp_solves
+    solves = [
+        n
+        for p in poses
+        if "leg_qp_solves" in p  # records before they were kept: none
+        for n, ok in zip(p["leg_qp_solves"], p["leg_success"], strict=True)
+        if ok
+    ]
     return {
         "poses": len(poses),
         "successes": int(sum(p["success"] for p in poses)),
         "median_s_per_pose": float(np.median([p["seconds"] for p in poses])),
         "median_sqp_s_per_leg": float(np.median(legs)) if legs else None,
         "p90_sqp_s_per_leg": float(np.percentile(legs, 90)) if legs else None,
+        "p99_qp_solves_converged_leg": float(np.percentile(solves, 99)) if solves else None,
+        "max_qp_solves_converged_leg": max(solves, default=None),
         "task_seconds": float(sum(r["seconds"] for r in records)),
     }
 

@@ -77,7 +77,7 @@ def plan_dijkstra(
     if not reason and any(scene.in_collision(c) for c in dense_path(q)):
         reason = "the arm path collides (dense check)"
     reached = _at_far_end(scene, world, q[-1], FAR_END_TOLERANCE)
-    threaded = is_threaded(kin, world, q)
+    threaded = is_threaded(kin, world, q, FAR_END_TOLERANCE[0])
     if not reason and not reached:
         reason = "the path ends short of the far end"
     if not reason and not threaded:

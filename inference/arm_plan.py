@@ -525,7 +525,7 @@ def _plan_chain(specs, world, q0, cfg: PlanConfig, scene, kin, home_branch: bool
         q_now = result.q[-1]
     q = np.vstack(qs)
     reached = _at_far_end(scene, world, q[-1], cfg.far_end_tolerance)
-    threaded = is_threaded(kin, world, q)
+    threaded = is_threaded(kin, world, q, cfg.far_end_tolerance[0])
     if not reason and not reached:
         reason = "the last leg ends short of the far end"
     if not reason and not threaded:
@@ -548,13 +548,19 @@ def dense_path(q: np.ndarray, step: float = DENSE_STEP) -> np.ndarray:
     return np.vstack(out)
 
 
-def is_threaded(kin: ArmKinematics, world: PipeWorld, q: np.ndarray) -> bool:
+def is_threaded(kin: ArmKinematics, world: PipeWorld, q: np.ndarray, reach: float) -> bool:
     """From the last dense pose before the opening (progress 0) on, while the clamp is along the
     pipe, its centre stays within the ring's inner radius of the centre line (the pipe passes
-    through the ring); a path that never reaches the far end is not threaded."""
+    through the ring); a path whose last pose is more than ``reach`` (m, along the centre line)
+    short of the far end is not threaded.
+
+    ``reach`` is the far end's position tolerance: a leg converges to its goal within the SQP's
+    tolerance, not exactly (measured: a multibend pass that ended 1.4 um short failed a test of
+    progress >= 1 - 1e-6).
+    """
     p, u = tool_forward(kin, dense_path(q))
     f = pipe_features(world.pipe, p.numpy(), u.numpy(), world.start_position)
-    if f[-1, 0] < 1.0 - 1e-6:
+    if (1.0 - f[-1, 0]) * world.pipe.length > reach:
         return False
     before = np.flatnonzero(f[:, 0] <= 0.0)
     along = np.zeros(len(f), bool)

@@ -80,14 +80,19 @@ def clamp_pipe_mjcf(pipe: Pipe) -> str:
 def axis_quat(axis: np.ndarray) -> np.ndarray:
     """A unit quaternion (w, x, y, z) turning +z onto ``axis`` (the roll about it is free:
     the ring is symmetric)."""
-    u = np.asarray(axis, float) / np.linalg.norm(axis)
-    z = np.array([0.0, 0.0, 1.0])
-    c = float(np.dot(z, u))
-    if c < -1 + 1e-12:
-        return np.array([0.0, 1.0, 0.0, 0.0])
-    v = np.cross(z, u)
-    q = np.array([1.0 + c, *v])
-    return q / np.linalg.norm(q)
+    return axis_quats(np.asarray(axis, float)[None])[0]
+
+
+def axis_quats(axes: np.ndarray) -> np.ndarray:
+    """:func:`axis_quat` of each row of ``axes (n, 3)``, ``(n, 4)``: one array expression, as
+    a roadmap checks thousands of poses and a per-pose call was 80% of its collision check."""
+    u = np.asarray(axes, float)
+    u = u / np.linalg.norm(u, axis=1, keepdims=True)
+    # z x u = (-u_y, u_x, 0); q = (1 + z.u, z x u), normalised; -z has no such q (its own).
+    q = np.column_stack([1.0 + u[:, 2], -u[:, 1], u[:, 0], np.zeros(len(u))])
+    flip = u[:, 2] < -1 + 1e-12
+    q[flip] = (0.0, 1.0, 0.0, 0.0)
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
 class FreeToolScene:
@@ -107,10 +112,11 @@ class FreeToolScene:
         """``(n,)`` bool: does the tool at each pose (body origin, z axis) touch the obstacle?"""
         p = np.atleast_2d(np.asarray(positions, float))
         u = np.atleast_2d(np.asarray(axes, float))
+        quats = axis_quats(u)
         out = np.zeros(len(p), dtype=bool)
         for i in range(len(p)):
             self.data.qpos[:3] = p[i]
-            self.data.qpos[3:7] = axis_quat(u[i])
+            self.data.qpos[3:7] = quats[i]
             mujoco.mj_kinematics(self.model, self.data)
             mujoco.mj_collision(self.model, self.data)
             out[i] = self.data.ncon > 0

@@ -43,13 +43,6 @@ class CollisionRows(NamedTuple):
     gradient: np.ndarray | None  # (n, 6) d distance / d q, or None if not asked for
 
 
-def _empty_rows(gradient: bool) -> CollisionRows:
-    z3 = np.zeros((0, 3))
-    i0 = np.zeros(0, dtype=int)
-    grad = np.zeros((0, 6)) if gradient else None
-    return CollisionRows(i0, i0, np.zeros(0), z3, z3, z3, np.zeros(0, dtype=bool), grad)
-
-
 def _dof_addresses(model: mujoco.MjModel, qpos_adr: np.ndarray) -> np.ndarray:
     """Degree-of-freedom addresses of the hinges at ``qpos_adr`` (same order)."""
     by_qpos = {int(model.jnt_qposadr[j]): int(model.jnt_dofadr[j]) for j in range(model.njnt)}
@@ -91,11 +84,13 @@ class CollisionDistance:
         name = self.model.geom(geom).name
         return name or f"{self.model.body(self.model.geom_bodyid[geom]).name}:geom{geom}"
 
-    def set_q(self, q: np.ndarray) -> None:
-        """Move the copy to joint angles ``q (6,)``."""
+    def set_q(self, q: np.ndarray, frames: bool = True) -> None:
+        """Move the copy to joint angles ``q (6,)``; ``frames``: also the com-based frames
+        ``mj_jacBody`` needs (distances alone do not)."""
         self.data.qpos[self.qpos_adr] = np.asarray(q, float).reshape(6)
         mujoco.mj_kinematics(self.model, self.data)
-        mujoco.mj_comPos(self.model, self.data)  # mj_jacBody needs the com-based frames
+        if frames:
+            mujoco.mj_comPos(self.model, self.data)
 
     def _gradient(
         self, geoms: np.ndarray, p1: np.ndarray, p2: np.ndarray, normal: np.ndarray
@@ -109,8 +104,8 @@ class CollisionDistance:
         bodies = self.model.geom_bodyid[geoms]  # (n, 2)
         jp = np.zeros((self.model.nbody, 3, 6))
         jr = np.zeros((self.model.nbody, 3, 6))
-        for body in np.unique(bodies[~self.static[geoms]]):
-            mujoco.mj_jacBody(self.model, self.data, self._jacp, self._jacr, int(body))
+        for body in set(bodies[~self.static[geoms]].tolist()):
+            mujoco.mj_jacBody(self.model, self.data, self._jacp, self._jacr, body)
             jp[body], jr[body] = self._jacp[:, self.dof_adr], self._jacr[:, self.dof_adr]
         out = np.zeros((len(geoms), 6))
         for side, point, sign in ((0, p1, -1.0), (1, p2, 1.0)):
@@ -132,24 +127,70 @@ class CollisionDistance:
         gradient : bool
             Also compute ``d distance / d q`` (one ``mj_jacBody`` per moving body involved).
         """
-        self.set_q(q)
+        rows = self._contacts(q, gradient)
+        return self._with_gradient(rows) if gradient else rows
+
+    def critical(
+        self, q: np.ndarray, clearance: tuple[float, float], buffer: float, k: int,
+        gradient: bool = True,
+    ) -> tuple[CollisionRows, np.ndarray]:  # fmt: skip
+        """The ``k`` most critical pairs at ``q``: largest ``clearance - distance`` first (a
+        pair's closest contact), only those above ``-buffer``; ``clearance`` is (environment
+        pairs, self pairs). Returns their rows and ``clearance - distance`` of each: the rows
+        of :meth:`query` an SQP keeps, found without building the rest.
+
+        Why: at the SQP's cutoff MuJoCo reports ~280 contacts (a bent pipe's capsules against
+        the ring's), of which the SQP keeps 4 pairs; building every row and gradient was most
+        of a query's cost. Ties break as in :meth:`query` (distance, then contact order).
+        """
+        self.set_q(q, gradient)
         mujoco.mj_collision(self.model, self.data)
         n = self.data.ncon
-        if n == 0:
-            return _empty_rows(gradient)
         con = self.data.contact
         dist = np.array(con.dist[:n])
         geoms = np.array(con.geom[:n]).reshape(n, 2)
-        keep = _closest_per_pair(geoms, dist)
-        dist, geoms = dist[keep], geoms[keep]
-        normal = np.array(con.frame[:n]).reshape(n, 9)[keep, :3]
-        pos = np.array(con.pos[:n]).reshape(n, 3)[keep]
-        p1, p2 = pos - 0.5 * dist[:, None] * normal, pos + 0.5 * dist[:, None] * normal
         env = self.static[geoms[:, 0]] | self.static[geoms[:, 1]]
-        grad = None
-        if gradient:
-            grad = self._gradient(geoms, p1, p2, normal)
-        return CollisionRows(geoms[:, 0], geoms[:, 1], dist, normal, p1, p2, env, grad)
+        g = np.where(env, clearance[0], clearance[1]) - dist
+        pick: list[int] = []
+        seen: set[tuple[int, int]] = set()
+        for i in np.lexsort((dist, -g)).tolist():  # stable: contact order breaks ties
+            if g[i] <= -buffer or len(pick) == k:
+                break
+            pair = (int(geoms[i, 0]), int(geoms[i, 1]))
+            if pair not in seen:  # the first of a pair in this order is its closest
+                seen.add(pair)
+                pick.append(i)
+        idx = np.array(pick, dtype=int)
+        rows = self._rows(idx, dist[idx], geoms[idx], env[idx])
+        return (self._with_gradient(rows) if gradient else rows), g[idx]
+
+    def _with_gradient(self, rows: CollisionRows) -> CollisionRows:
+        geoms = np.column_stack([rows.geom1, rows.geom2])
+        if len(geoms) == 0:
+            return rows._replace(gradient=np.zeros((0, 6)))
+        return rows._replace(gradient=self._gradient(geoms, rows.point1, rows.point2, rows.normal))
+
+    def _contacts(self, q: np.ndarray, frames: bool) -> CollisionRows:
+        """Every pair closer than the cutoff at ``q``, sorted by distance, without gradients
+        (``frames``: leave the data ready for them, :meth:`set_q`)."""
+        self.set_q(q, frames)
+        mujoco.mj_collision(self.model, self.data)
+        n = self.data.ncon
+        con = self.data.contact
+        dist = np.array(con.dist[:n])
+        geoms = np.array(con.geom[:n]).reshape(n, 2)
+        keep = _closest_per_pair(geoms, dist) if n else np.zeros(0, dtype=int)
+        env = self.static[geoms[keep, 0]] | self.static[geoms[keep, 1]]
+        return self._rows(keep, dist[keep], geoms[keep], env)
+
+    def _rows(self, idx, dist, geoms, env) -> CollisionRows:
+        """Rows of contacts ``idx`` of the last ``mj_collision`` (witness points from the
+        contact's midpoint and normal), without gradients."""
+        con = self.data.contact
+        normal = np.array(con.frame[: self.data.ncon]).reshape(-1, 9)[idx, :3]
+        pos = np.array(con.pos[: self.data.ncon]).reshape(-1, 3)[idx]
+        p1, p2 = pos - 0.5 * dist[:, None] * normal, pos + 0.5 * dist[:, None] * normal
+        return CollisionRows(geoms[:, 0], geoms[:, 1], dist, normal, p1, p2, env, None)
 
     def pair_distance(
         self, q: np.ndarray, geom1: int, geom2: int, distmax: float = 1.0

@@ -186,10 +186,16 @@ class SQPConfig:
     expand: float = 1.5
     mu_init: float = 10.0
     mu_factor: float = 10.0
-    mu_increases: int = 5  # over the whole leg, dense rounds included (mu <= 10 * 10^5)
+    # Over the whole leg, dense rounds included (mu <= 10 * 10^3). TrajOpt's 5 cost the most
+    # where nothing comes of them: of ~2000 converged legs (16 poses of each Table 1 row), none
+    # needed mu above 10^3, while failing legs spent seconds in QPs at 10^5 and 10^6.
+    mu_increases: int = 3
     tol: float = 1e-4  # goal (m, and axis components) and features (their units)
     collision_tol: float = 1e-3  # m: a millimetre inside the margin is still clear
-    min_model_improve: float = 1e-6  # converged when the model promises less (absolute) ...
+    # Converged when the model promises less than this (TrajOpt's min_approx_improve) ...
+    # 1e-6 let band legs creep on for 100-250 accepted steps worth < 1e-4 each (measured:
+    # half the TO+CBN-IRL rows' time, the same successes at 1e-4).
+    min_model_improve: float = 1e-4
     min_model_improve_frac: float = 1e-5  # ... or less than this fraction of the merit
     max_qp_solves: int = 300
     cutoff_buffer: float = 0.04  # m: pairs within clearance + buffer are linearised

@@ -190,17 +190,14 @@ def _point_rows(
     """The ``max_pairs`` most critical pair rows ``clearance - d`` at configuration ``q``
     (padded with inactive rows), and their gradients ``(max_pairs, 6)`` or None."""
     cfg = ctx.config
-    rows = ctx.distance.query(q, gradient)
-    clearance = np.where(rows.environment, ctx.problem.margin, cfg.self_margin)
-    g = clearance - rows.distance
-    near = np.flatnonzero(g > -cfg.cutoff_buffer)
-    near = near[np.argsort(-g[near], kind="stable")][: cfg.max_pairs]
+    clearance = (ctx.problem.margin, cfg.self_margin)
+    rows, g = ctx.distance.critical(q, clearance, cfg.cutoff_buffer, cfg.max_pairs, gradient)
     value = np.full(cfg.max_pairs, _INACTIVE)
-    value[: len(near)] = g[near]
+    value[: len(g)] = g
     grad = None
     if gradient:
         grad = np.zeros((cfg.max_pairs, 6))
-        grad[: len(near)] = -rows.gradient[near]
+        grad[: len(g)] = -rows.gradient
     return value, grad
 
 

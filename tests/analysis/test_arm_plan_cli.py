@@ -41,6 +41,7 @@ def test_learned_plan_writes_results_and_prints_a_json_line(run_dir, tmp_path, c
     data = json.loads(out.read_text())
     (pose,) = data["poses"]
     assert pose["index"] == 1 and pose["legs"] == len(pose["leg_sqp_seconds"]) > 0
+    assert len(pose["leg_qp_solves"]) == pose["legs"] and min(pose["leg_qp_solves"]) >= 1
     assert pose["success"] == (pose["reason"] == "")
     assert data["summary"]["successes"] == line["successes"]
     assert data["fit"]["method"] == "cbnirl-subsets" and data["fit"]["n_subgoals"] >= 1

@@ -186,6 +186,29 @@ def test_in_pipe_is_the_pipe_through_the_ring() -> None:
     assert _outside(f) == first and _outside(f[~expected]) == int((~expected).sum())
 
 
+def test_threaded_allows_the_far_ends_tolerance_not_more() -> None:
+    from cbnirl.inference.arm_plan import is_threaded
+    from cbnirl.sim.arm_scene import HOME_Q
+    from cbnirl.sim.ik import track_poses
+
+    world, kin = load_pipe_world("straight"), ArmKinematics()
+    a, b = world.pipe.centerline
+    axis = (b - a) / np.linalg.norm(b - a)
+    length = world.pipe.length
+
+    def path(end: float, offset=(0.0, 0.0, 0.0)):  # along the centre line, from before it
+        s = np.linspace(-0.05, end, 30)[:, None]
+        q, ok = track_poses(kin, a + s * axis + np.asarray(offset), np.tile(axis, (30, 1)),
+                            HOME_Q)  # fmt: skip
+        assert ok.all()
+        return q
+
+    assert is_threaded(kin, world, path(length), reach=0.01)
+    assert is_threaded(kin, world, path(length - 2e-6), reach=0.01)  # within the SQP's tol
+    assert not is_threaded(kin, world, path(length - 0.03), reach=0.01)
+    assert not is_threaded(kin, world, path(length, offset=(0.0, 0.0, 0.08)), reach=0.01)
+
+
 def test_guesses_retry_learned_first_and_approach_legs_only() -> None:
     from cbnirl.inference.arm_plan import guesses, is_approach
 

@@ -5,7 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cbnirl.sim.clamp import CLAMP_RADIUS, CLAMP_SEGMENTS, CLAMP_TUBE, ClampPipeScene, axis_quat
+from cbnirl.sim.clamp import (
+    CLAMP_RADIUS,
+    CLAMP_SEGMENTS,
+    CLAMP_TUBE,
+    ClampPipeScene,
+    axis_quat,
+    axis_quats,
+)
 from cbnirl.sim.pipes import builtin_pipe
 
 
@@ -19,10 +26,14 @@ def test_axis_quat_turns_z_onto_the_axis() -> None:
     import mujoco
 
     rng = np.random.default_rng(3)
-    for u in [*rng.normal(size=(20, 3)), np.array([0, 0, -1.0]), np.array([0, 0, 1.0])]:
+    axes = np.vstack([rng.normal(size=(20, 3)), [[0, 0, -1.0], [0, 0, 1.0]]])
+    batch = axis_quats(axes)
+    for u, q in zip(axes, batch, strict=True):
+        assert np.array_equal(axis_quat(u), q)
         mat = np.zeros(9)
-        mujoco.mju_quat2Mat(mat, axis_quat(u))
+        mujoco.mju_quat2Mat(mat, q)
         assert np.allclose(mat.reshape(3, 3)[:, 2], u / np.linalg.norm(u), atol=1e-12)
+        assert np.isclose(np.linalg.norm(q), 1.0)
 
 
 def test_contact_iff_the_ring_comes_closer_to_the_axis_than_tube_plus_pipe(straight) -> None:

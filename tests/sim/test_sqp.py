@@ -133,6 +133,23 @@ def test_distance_gradient_equals_finite_differences(straight) -> None:
     assert checked > 30
 
 
+def test_critical_pairs_are_the_querys_most_violated_with_its_gradients(straight) -> None:
+    _, scene, q0, _, _ = straight
+    dist = CollisionDistance(scene, cutoff=0.06)
+    rng = np.random.default_rng(8)
+    for _ in range(20):
+        q = q0 + rng.normal(scale=0.05, size=6)
+        full = dist.query(q)
+        g = np.where(full.environment, 0.004, 0.005) - full.distance
+        order = [i for i in np.argsort(-g, kind="stable") if g[i] > -0.03][:4]
+        rows, value = dist.critical(q, (0.004, 0.005), 0.03, 4)
+        assert np.array_equal(value, g[order]) and len(value) == min(4, (g > -0.03).sum())
+        assert np.array_equal(rows.geom1, full.geom1[order])
+        assert np.array_equal(rows.gradient, full.gradient[order])
+        values_only, again = dist.critical(q, (0.004, 0.005), 0.03, 4, gradient=False)
+        assert values_only.gradient is None and np.array_equal(again, value)
+
+
 def test_linearised_rows_equal_finite_differences(kin, straight) -> None:
     # The initial guess of the straight leg cuts through the pipe: every kind of row is live.
     # An extra collision point between waypoints 2 and 3 checks the split of its gradient.
@@ -193,7 +210,12 @@ def test_free_leg_is_the_straight_line_in_joint_space(kin) -> None:
     q_goal = HOME_Q + np.array([0.4, -0.2, 0.3, 0.2, 0.3, 0.5])
     assert not any(scene.in_collision(q) for q in np.linspace(HOME_Q, q_goal, 50))
     p, u = _goal_pose(scene, q_goal)
-    res = plan_leg(LegProblem(scene, kin, HOME_Q, p, u, n_waypoints=12))
+    problem = LegProblem(scene, kin, HOME_Q, p, u, n_waypoints=12)
+    # The optimum to 1e-6 needs a tighter stop than the default's (a predicted gain below
+    # 1e-4, TrajOpt's), which ends within about that of the optimal cost.
+    res = plan_leg(problem, SQPConfig(min_model_improve=1e-8))
+    default = plan_leg(problem)
+    assert default.converged and res.cost <= default.cost <= res.cost + 2e-4
     assert res.converged and res.dense_collision_free, res.reason
     steps = np.diff(res.q, axis=0)
     assert np.abs(steps - steps.mean(axis=0)).max() < 1e-6  # equally spaced on a line
