@@ -12,7 +12,13 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from cbnirl.analysis.cli_arm import ArmUsageError, add_arm_parser, cmd_arm, parse_tempering
+from cbnirl.analysis.cli_arm import (
+    SPLIT_MERGE_HELP,
+    ArmUsageError,
+    add_arm_parser,
+    cmd_arm,
+    parse_tempering,
+)
 from cbnirl.analysis.cli_predict import PredictUsageError, add_predict_parser, cmd_predict
 from cbnirl.analysis.errors import RunError, SweepError
 from cbnirl.models.errors import ModelInputError
@@ -109,6 +115,7 @@ def _fit_parser(sub: argparse._SubParsersAction) -> None:
         help="parallel tempering: likelihood powers of each chain's replicas, e.g. 1,0.5,0.25,0.1 "
         "(exact; replicas x the cost), or 'none' (default)",
     )
+    fit.add_argument("--split-merge", type=int, default=0, metavar="N", help=SPLIT_MERGE_HELP)
     fit.add_argument("--out", type=Path, required=True, help="run directory to create")
     fit.add_argument("--force", action="store_true", help="replace an existing run directory")
     rep = sub.add_parser("report", help="rebuild report.html of a saved run")
@@ -251,6 +258,7 @@ def _fit_config(args: argparse.Namespace):
         chain_method=args.chain_method,
         anneal_final_temperature=args.anneal,
         tempering=parse_tempering(args.tempering),
+        split_merge=args.split_merge,
     )
 
 

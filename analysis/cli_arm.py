@@ -26,8 +26,14 @@ ARM_TEMPERING = "1,0.5,0.25,0.1"
 # observations from all over the demonstration (at eta 10: 0/100 on multibend). Alpha 1000
 # gives 7-15 nats (measured on 12 poses per pipe: eta 10 multibend 12/12).
 ARM_ALPHA = 1000.0
+# Split-merge moves per sweep on the arm (cbnirl.inference.split_merge).
+ARM_SPLIT_MERGE = 0
 
 
+SPLIT_MERGE_HELP = (
+    "split-merge moves on the partition per sweep (exact; they move a whole subtask between "
+    "partitions at once, where single-site Gibbs crawls), 0 for none"
+)
 TEMPERING_HELP = (
     "parallel tempering: likelihood powers of each chain's replicas, comma-separated, the first 1 "
     f"(exact posterior, replicas x the cost), or 'none' (arm default {ARM_TEMPERING})"
@@ -88,6 +94,9 @@ def add_arm_parser(sub: argparse._SubParsersAction) -> None:
     fit.add_argument("--warmup", type=int, default=500)
     fit.add_argument("--samples", type=int, default=3000)
     fit.add_argument("--tempering", default=ARM_TEMPERING, help=TEMPERING_HELP)
+    fit.add_argument(
+        "--split-merge", type=int, default=ARM_SPLIT_MERGE, metavar="N", help=SPLIT_MERGE_HELP
+    )
     fit.add_argument("--out", type=Path, required=True, help="run directory to create")
     fit.add_argument("--force", action="store_true", help="replace an existing run directory")
     fit.add_argument("--no-progress", action="store_true", help="hide progress bars")
@@ -194,6 +203,7 @@ def arm_fit_config(
     samples: int = 3000,
     seed: int = 0,
     tempering: str = ARM_TEMPERING,
+    split_merge: int = ARM_SPLIT_MERGE,
 ) -> FitConfig:
     """The :class:`~cbnirl.inference.fit.FitConfig` of ``arm fit`` (the arm's defaults, tempering
     included), validated.
@@ -204,6 +214,8 @@ def arm_fit_config(
         As the ``arm fit`` options of the same names.
     tempering : str
         ``"1,0.5,0.25,0.1"`` or ``"none"`` (see :func:`parse_tempering`).
+    split_merge : int
+        Split-merge moves per sweep (``FitConfig.split_merge``).
 
     Raises
     ------
@@ -224,6 +236,7 @@ def arm_fit_config(
         samples=samples,
         seed=seed,
         tempering=parse_tempering(tempering),
+        split_merge=split_merge,
     )
     fit_cfg.validate()
     return fit_cfg
@@ -274,7 +287,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     _check_out(args.out, args.force)
     fit_cfg = arm_fit_config(
         args.method, args.eta, args.alpha, args.truncation, args.chains, args.warmup,
-        args.samples, args.seed, args.tempering,
+        args.samples, args.seed, args.tempering, args.split_merge,
     )  # fmt: skip
     check_n_states(args.n_states)  # before the pipe and demonstration are read
     world = load_pipe_world(args.pipe)

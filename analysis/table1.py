@@ -56,7 +56,7 @@ def fit_key(method: str, eta: float | None = None) -> str:
 def fit_task(
     method: str, eta: float, seed: int, run_dir: str, n_states: int = 5000, chains: int = 4,
     warmup: int = 500, samples: int = 3000, truncation: int = 20, tempering: str = "1,0.5,0.25,0.1",
-    alpha: float | None = None,
+    alpha: float | None = None, split_merge: int = 0,
 ) -> dict[str, Any]:  # fmt: skip
     """Fit ``method`` (``cbnirl`` or ``bnirl``) on the straight pipe's expert demonstration and
     save the run (with its report) to ``run_dir``, replacing one that is there.
@@ -78,7 +78,7 @@ def fit_task(
     alpha = ARM_ALPHA if alpha is None else alpha
     cfg = arm_fit_config(
         MODELS[method], eta, alpha=alpha, truncation=truncation, chains=chains, warmup=warmup,
-        samples=samples, seed=seed, tempering=tempering,
+        samples=samples, seed=seed, tempering=tempering, split_merge=split_merge,
     )  # fmt: skip
     run = fit_arm(load_pipe_world("straight"), None, cfg, n_states, progress=False)
     save_run(run, run_dir, force=True, report=write_report)

@@ -10,7 +10,8 @@ G = 87 candidate subgoals, C = 11 constraint rows, truncation K = 10. Measures, 
 (b) the whole default fit as a user pays it, in a fresh process each time: imports, building the
     problem, Q* precomputation and ``fit(FitConfig())`` (4 vectorized chains x (500 warm-up +
     3000) sweeps, compilation included), with its parts; then a second fit in the same process;
-(c) the reference: the original kernel (``benchmarks/reference_gibbs.py``), measured the same way.
+(c) the reference: the original kernel (``benchmarks/reference_gibbs.py``), measured the same way;
+    and in (a), the kernel with one split-merge move per sweep (``cbnirl+sm``).
 
 "Per chain" is sweeps each chain advances per second of wall time: vectorized chains advance
 together, sequential ones one after the other (so 4 sequential chains advance at a quarter of
@@ -29,6 +30,7 @@ import statistics
 import subprocess
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 T_START = time.perf_counter()
@@ -51,7 +53,12 @@ from cbnirl.models.qtables import precompute_qtables  # noqa: E402
 from cbnirl.sim.builtins import semicircle  # noqa: E402
 from cbnirl.sim.roadmap import RoadmapConfig  # noqa: E402
 
-KERNELS = {"cbnirl": BlockedGibbs, "reference": ReferenceBlockedGibbs}
+KERNELS = {
+    "cbnirl": BlockedGibbs,
+    "reference": ReferenceBlockedGibbs,
+    # one split-merge move per sweep (cbnirl.inference.split_merge): what it adds to a sweep
+    "cbnirl+sm": partial(BlockedGibbs, split_merge=1),
+}
 SETTINGS = ((1, "vectorized"), (4, "vectorized"), (4, "sequential"))
 
 
@@ -279,7 +286,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = [
         _sampling_speed(name, chains, method, data, hyper, args.sweeps, args.repeats, args.seed)
         for chains, method in SETTINGS
-        for name in ("reference", "cbnirl")
+        for name in ("reference", "cbnirl", "cbnirl+sm")
     ]
     ref = {(r["chains"], r["chain_method"]): r for r in rows if r["kernel"] == "reference"}
     for r in rows:

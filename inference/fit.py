@@ -46,6 +46,8 @@ class FitConfig:
     # Parallel tempering: likelihood powers of each chain's replicas, the first 1 (exact; R x
     # the cost). None: plain blocked Gibbs.
     tempering: tuple[float, ...] | None = None
+    # Split-merge moves on the partition per sweep (exact; cbnirl.inference.split_merge).
+    split_merge: int = 0
 
     def __post_init__(self) -> None:
         if self.tempering is not None:  # JSON gives a list back
@@ -73,6 +75,10 @@ class FitConfig:
         t = self.anneal_final_temperature
         if t is not None and not 0.0 < t <= 1.0:
             raise ModelInputError(f"anneal temperature: expected a number in (0, 1], got {t!r}")
+        if not (isinstance(self.split_merge, int) and self.split_merge >= 0):
+            raise ModelInputError(
+                f"split_merge: expected moves per sweep >= 0, got {self.split_merge!r}"
+            )
         get_variant(self.method)
         if self.tempering is not None:
             try:
@@ -136,7 +142,9 @@ def fit(problem: Problem, qtables: QTables, cfg: FitConfig, progress: bool = Tru
     if cfg.anneal_final_temperature is not None:
         anneal = Anneal(cfg.warmup // 2, cfg.warmup, cfg.anneal_final_temperature)
     mcmc = MCMC(
-        BlockedGibbs(variant.model, anneal=anneal, betas=cfg.tempering),
+        BlockedGibbs(
+            variant.model, anneal=anneal, betas=cfg.tempering, split_merge=cfg.split_merge
+        ),
         num_warmup=cfg.warmup,
         num_samples=cfg.samples,
         num_chains=cfg.chains,

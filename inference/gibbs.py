@@ -33,6 +33,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from cbnirl.inference.split_merge import split_merge_moves
 from cbnirl.models.model import Hyper, ModelData, switch_pattern
 from cbnirl.models.partitions import TruncatedPartition, log_eppf, log_labelling
 
@@ -393,8 +394,11 @@ def step(
     cfg: GibbsConfig,
     anneal: Anneal | None = None,
     lik_beta: float | jnp.ndarray = 1.0,
+    split_merge: int = 0,
 ) -> GibbsState:
-    """One sweep: Block 1 (every z_i) then Block 2 (every slot's parameters).
+    """One sweep: Block 1 (every z_i), ``split_merge`` split-merge moves on the partition with
+    the slots' parameters summed out (:mod:`cbnirl.inference.split_merge`), then Block 2
+    (every slot's parameters).
 
     ``lik_beta < 1`` targets the tempered posterior ``prior x likelihood ** lik_beta`` (a
     replica of parallel tempering); 1 is the posterior.
@@ -404,6 +408,11 @@ def step(
     inv_t = _inverse_temperature(state.iteration, anneal)
     cells = _cells(state.latent, arrays.table, cfg)
     z, counts = _block_z(state.latent["z"], cells, arrays, cfg, draws, inv_t, lik_beta)
+    if split_merge:  # its own stream (folded from the sweep's): without it nothing changes
+        z, _ = split_merge_moves(
+            z, jax.random.fold_in(sub, 1), arrays, cfg, split_merge, lik_beta, inv_t
+        )
+        counts = jnp.sum(z[:, None] == jnp.arange(cfg.num_slots), axis=0, dtype=jnp.int32)
     latent, rows, scores = _block_theta(z, arrays, cfg, draws.theta, inv_t, lik_beta)
     joint, lik = _log_joint_from_parts(latent, counts, rows, scores, cfg)
     return GibbsState(

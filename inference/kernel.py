@@ -64,6 +64,9 @@ class BlockedGibbs(MCMCKernel):
         Parallel tempering (:mod:`cbnirl.inference.tempering`): likelihood powers of the
         replicas of every chain, the first 1 (the posterior, the only one recorded). Exact;
         costs one sweep per replica.
+    split_merge : int
+        Split-merge moves on the partition per sweep (:mod:`cbnirl.inference.split_merge`;
+        0: none). Exact; each costs about what a sweep's Block 1 does.
 
     Notes
     -----
@@ -74,9 +77,14 @@ class BlockedGibbs(MCMCKernel):
 
     sample_field = "latent"
 
-    def __init__(self, model, anneal: Anneal | None = None, betas=None) -> None:
+    def __init__(
+        self, model, anneal: Anneal | None = None, betas=None, split_merge: int = 0
+    ) -> None:
         if anneal is not None and betas is not None:
             raise ValueError("annealing (MAP search) and tempering do not combine")
+        if not (isinstance(split_merge, int) and split_merge >= 0):
+            raise ValueError(f"split_merge: expected moves per sweep >= 0, got {split_merge!r}")
+        self.split_merge = split_merge
         self.model = model
         self.anneal = anneal
         self.betas = None if betas is None else check_betas(betas)
@@ -133,10 +141,14 @@ class BlockedGibbs(MCMCKernel):
     def sample(self, state: GibbsState, model_args, model_kwargs) -> GibbsState:
         cfg, _, _, arrays = self._cache
         if self.betas is None:
-            fn = partial(step, arrays=arrays, cfg=cfg, anneal=self.anneal)
+            fn = partial(
+                step, arrays=arrays, cfg=cfg, anneal=self.anneal, split_merge=self.split_merge
+            )
         else:
             betas = jnp.asarray(self.betas, jnp.float32)
-            fn = partial(tempered_step, arrays=arrays, cfg=cfg, betas=betas)
+            fn = partial(
+                tempered_step, arrays=arrays, cfg=cfg, betas=betas, split_merge=self.split_merge
+            )
         if jnp.ndim(state.rng_key) == 2:
             return jax.vmap(fn)(state)
         return fn(state)

@@ -75,10 +75,15 @@ def _swap_permutation(lik: jnp.ndarray, betas: jnp.ndarray, parity, u: jnp.ndarr
 
 
 def tempered_step(
-    state: TemperedState, arrays: SweepArrays, cfg: GibbsConfig, betas: jnp.ndarray
+    state: TemperedState,
+    arrays: SweepArrays,
+    cfg: GibbsConfig,
+    betas: jnp.ndarray,
+    split_merge: int = 0,
 ) -> TemperedState:
-    """One sweep of every replica at its power, then swaps between one parity of pairs."""
-    reps = jax.vmap(lambda s, b: step(s, arrays, cfg, None, b))(state.replicas, betas)
+    """One sweep of every replica at its power (with ``split_merge`` split-merge moves each,
+    :func:`~cbnirl.inference.gibbs.step`), then swaps between one parity of pairs."""
+    reps = jax.vmap(lambda s, b: step(s, arrays, cfg, None, b, split_merge))(state.replicas, betas)
     key, sub = jax.random.split(state.rng_key)
     u = jax.random.uniform(sub, (betas.shape[0] - 1,), minval=1e-12)
     perm, accept = _swap_permutation(reps.log_lik, betas, reps.iteration[0] % 2, u)

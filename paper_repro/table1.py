@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from cbnirl.analysis.arm_plan_job import TASK_FN, file_sha256
-from cbnirl.analysis.cli_arm import ARM_ALPHA, ARM_TEMPERING
+from cbnirl.analysis.cli_arm import ARM_ALPHA, ARM_SPLIT_MERGE, ARM_TEMPERING
 from cbnirl.analysis.io import atomic_savefig, atomic_write_json, atomic_write_text
 from cbnirl.analysis.scripts import (
     FitSettings,
@@ -62,6 +62,7 @@ class Args(FitSettings):
     methods: tuple[str, ...] = ROWS  # human, maxent, bnirl, cbnirl, dijkstra
     chunk: int = 10  # poses per plan task
     tempering: str = ARM_TEMPERING  # the arm's default (`cbnirl arm fit`)
+    split_merge: int = ARM_SPLIT_MERGE  # split-merge moves per sweep, the arm's default
     alpha: float = ARM_ALPHA  # the arm's default rationality (see cli_arm.ARM_ALPHA)
     maxent_iterations: int = 400  # Adam steps of the MaxEnt fit (the 2D baselines' default)
     seed: int = 0  # fits
@@ -107,7 +108,7 @@ def rows_of(args: Args) -> list[tuple[str, float | None]]:
 
 def fit_tasks(args: Args) -> list[Task]:
     sampler = {**fit_kwargs(args), "tempering": args.tempering, "alpha": args.alpha,
-               "seed": args.seed}  # fmt: skip
+               "seed": args.seed, "split_merge": args.split_merge}  # fmt: skip
     return [
         Task(
             fit_key(m, eta),
@@ -227,7 +228,8 @@ def main(argv: list[str] | None = None) -> int:
     note = (
         f"{args.n_poses} initial poses per pipe (seed {args.pose_seed}); fits on the straight "
         f"pipe's expert demonstration, {args.n_states}-state tool-pose roadmaps, {args.chains} "
-        f"chains x {args.samples} draws, tempering {args.tempering}, alpha {args.alpha:g}. "
+        f"chains x {args.samples} draws, tempering {args.tempering}, split-merge moves per "
+        f"sweep {args.split_merge}, alpha {args.alpha:g}. "
         "Success: every leg converged and collision free (dense check), the far end reached, "
         "the pipe threaded through the ring. Subgoals: of the posterior mode."
     )

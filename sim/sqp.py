@@ -186,15 +186,17 @@ def _convexify_and_step(ctx: Context, st: _State, solver: QPSolver) -> tuple[_St
 
 
 def _optimise(ctx: Context, st: _State, solver: QPSolver) -> _State:
-    """The penalty loop: optimise for mu until the model stalls; raise mu while constraints
-    are violated, up to ``mu_init * mu_factor ** mu_increases`` over the whole leg (TrajOpt's
-    cap; the dense rounds resume at the mu they reached rather than raising it further, where
-    the QPs grow ill-conditioned and slow)."""
+    """The penalty loop: optimise for mu until the model stalls (or ``max_iterations``
+    linearisations at this mu, TrajOpt's ``max_iter``); raise mu while constraints are
+    violated, up to ``mu_init * mu_factor ** mu_increases`` over the whole leg (TrajOpt's cap;
+    the dense rounds resume at the mu they reached rather than raising it further, where the
+    QPs grow ill-conditioned and slow)."""
     cfg = ctx.config
     mu_max = cfg.mu_init * cfg.mu_factor**cfg.mu_increases * (1 + 1e-9)
     while True:
-        stalled = False
-        while not stalled and solver.solves < cfg.max_qp_solves:
+        stalled, start = False, st.iterations
+        while (not stalled and solver.solves < cfg.max_qp_solves
+               and st.iterations - start < cfg.max_iterations):  # fmt: skip
             st, stalled = _convexify_and_step(ctx, st, solver)
         rows = evaluate_rows(ctx, st.q, st.points, jacobian=False)
         if _satisfied(_violations(rows, st.q), cfg) or solver.solves >= cfg.max_qp_solves:

@@ -198,6 +198,9 @@ class SQPConfig:
     min_model_improve: float = 1e-4
     min_model_improve_frac: float = 1e-5  # ... or less than this fraction of the merit
     max_qp_solves: int = 300
+    # Linearisations at one mu (TrajOpt's max_iter, 50). A leg that still violates a
+    # constraint after them goes on at the next mu; one that satisfies them all ends there.
+    max_iterations: int = 50
     cutoff_buffer: float = 0.04  # m: pairs within clearance + buffer are linearised
     max_pairs: int = 4  # collision rows per collision point
     self_margin: float = 0.005  # m: least distance between the arm's own parts

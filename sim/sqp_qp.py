@@ -156,10 +156,11 @@ class QPSolver:
             if same_rows:
                 self.qp.update(l_box=data.lb, u_box=data.ub)
             else:
-                self.qp.update(
-                    g=data.g, C=data.C, l=data.l, u=data.u, l_box=data.lb, u_box=data.ub,
-                    update_preconditioner=True,
-                )  # fmt: skip
+                # The leg's first preconditioner is kept (proxsuite's default): recomputing it
+                # for every linearisation made failing legs' QPs at high mu slower (measured,
+                # 16 poses a row: TO+BN-IRL at eta 1e-3 63 s against 44, same successes).
+                self.qp.update(g=data.g, C=data.C, l=data.l, u=data.u, l_box=data.lb,
+                               u_box=data.ub)  # fmt: skip
         self.qp.solve()
         if self.qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
             return None

@@ -1,4 +1,5 @@
-"""The blocked Gibbs kernel against the NumPyro model itself, and against exact posteriors."""
+"""The blocked Gibbs kernel against the NumPyro model itself, and against exact posteriors;
+its split-merge moves alone and within the sweep against the same posteriors."""
 
 from __future__ import annotations
 
@@ -12,14 +13,22 @@ from numpyro.infer import MCMC
 from numpyro.infer.util import log_density
 
 from cbnirl.inference.gibbs import (
+    _block_theta,
     log_joint,
     loglik_table,
     make_config,
     slot_rows,
+    sweep_arrays,
     theta_logits,
     z_logits,
 )
 from cbnirl.inference.kernel import BlockedGibbs
+from cbnirl.inference.split_merge import (
+    block_log_marginal,
+    cell_log_prior,
+    propose,
+    split_merge_moves,
+)
 from cbnirl.models.layout import constraint_layout
 from cbnirl.models.mdp import LOG_VIOLATION
 from cbnirl.models.model import Hyper, ModelData, cbnirl_model
@@ -301,3 +310,130 @@ def test_swaps_follow_the_metropolis_rule() -> None:
     np.testing.assert_array_equal(np.asarray(perm), [0, 1, 2, 3])
     perm, acc = _swap_permutation(lik, betas, 1, jnp.asarray([0.5, 0.02, 0.5]))
     np.testing.assert_array_equal(np.asarray(perm), [0, 2, 1, 3])
+
+
+# --- split-merge moves (cbnirl.inference.split_merge) ------------------------------------------
+
+
+def _tiny(family: str, seed: int = 7):
+    fam, discount = FAMILIES[family]
+    n_grid = 1 if family == "subsets" else 2
+    return _problem(seed, fam, 4, 2, n_grid, discount, num_slots=3, alpha=3.0)
+
+
+def test_block_marginal_sums_the_parameters_out() -> None:
+    data, hyper, _ = _tiny("cbnirl")
+    cfg = make_config(data, hyper)
+    loglik = loglik_table(data, hyper.alpha)
+    arrays = sweep_arrays(loglik, data.table, cfg)
+    members = np.array([0, 2, 3])
+    score = np.asarray(arrays.by_obs)[members].sum(0)
+    # Brute force over (g, pattern, m) with the model's priors.
+    n_pat, n_grid = np.asarray(data.table).shape
+    terms = []
+    for pattern in range(n_pat):
+        on = bin(pattern).count("1")
+        log_c = on * np.log(hyper.rho) + (cfg.num_switches - on) * np.log1p(-hyper.rho)
+        for m in range(n_grid):
+            row = int(np.asarray(data.table)[pattern, m])
+            for g in range(cfg.num_goals):
+                cell = row * cfg.num_goals + g
+                terms.append(log_c - np.log(n_grid) - np.log(cfg.num_goals) + score[cell])
+    want = np.logaddexp.reduce(np.array(terms, np.float64))
+    got = float(block_log_marginal(jnp.asarray(score), cell_log_prior(arrays, cfg), 1.0, 1.0))
+    assert got == pytest.approx(want, abs=1e-4)
+
+
+def _moves_only(data, hyper, n_draws: int, seed: int, lik_beta: float = 1.0):
+    """A chain of split-merge moves and Block 2 alone: exact only if the move is."""
+    cfg = make_config(data, hyper)
+    loglik = loglik_table(data, hyper.alpha)
+    arrays = sweep_arrays(loglik, data.table, cfg)
+
+    def sweep(z, key):
+        k_sm, k_th = jax.random.split(key)
+        z, n_acc = split_merge_moves(z, k_sm, arrays, cfg, 1, lik_beta)
+        latent, _, _ = _block_theta(z, arrays, cfg, jax.random.uniform(k_th, (2, cfg.num_slots)),
+                                    1.0, lik_beta)  # fmt: skip
+        return z, (latent, n_acc)
+
+    z0 = jnp.zeros(cfg.num_obs, jnp.int32)
+    keys = jax.random.split(jax.random.PRNGKey(seed), n_draws)
+    _, (latent, accepted) = jax.lax.scan(sweep, z0, keys)
+    return {k: np.asarray(v) for k, v in latent.items()}, np.asarray(accepted)
+
+
+class _Draws:
+    """What :func:`_sampled_marginals` reads of an MCMC."""
+
+    def __init__(self, samples: dict) -> None:
+        self.samples = samples
+
+    def get_samples(self) -> dict:
+        return self.samples
+
+
+@pytest.mark.parametrize("family", ["cbnirl", "bnirl", "pitman-yor", "subsets"])
+def test_split_merge_alone_samples_the_exact_posterior(family: str) -> None:
+    data, hyper, _ = _tiny(family)
+    p_part, p_obs0 = _exact_posterior(data, hyper)
+    samples, accepted = _moves_only(data, hyper, 60_000, seed=3)
+    samples = {k: v[2000:] for k, v in samples.items()}
+    q_part, q_obs0 = _sampled_marginals(_Draws(samples), data)
+    # Single-site moves never run here: the partitions' frequencies are the move's alone.
+    assert 0.05 < accepted.mean() < 0.95
+    assert _tv(p_part, q_part) < 0.02
+    assert _tv(p_obs0, q_obs0) < 0.02
+
+
+@pytest.mark.parametrize("family", ["cbnirl", "subsets"])
+def test_gibbs_with_split_merge_samples_the_exact_posterior(family: str) -> None:
+    data, hyper, _ = _tiny(family)
+    p_part, p_obs0 = _exact_posterior(data, hyper)
+    for betas in (None, (1.0, 0.5, 0.2)):
+        mcmc = MCMC(BlockedGibbs(cbnirl_model, betas=betas, split_merge=2), num_warmup=500,
+                    num_samples=15_000, num_chains=2, chain_method="vectorized",
+                    progress_bar=False)  # fmt: skip
+        mcmc.run(jax.random.PRNGKey(13), data, hyper)
+        q_part, q_obs0 = _sampled_marginals(mcmc, data)
+        assert _tv(p_part, q_part) < 0.02, betas
+        assert _tv(p_obs0, q_obs0) < 0.02, betas
+
+
+def test_a_split_is_refused_when_no_slot_is_free() -> None:
+    data, hyper, _ = _tiny("cbnirl")
+    cfg = make_config(data, hyper)
+    arrays = sweep_arrays(loglik_table(data, hyper.alpha), data.table, cfg)
+    z = jnp.asarray([0, 1, 2, 2], jnp.int32)  # three slots, all occupied
+    for seed in range(40):
+        prop = propose(z, jax.random.PRNGKey(seed), arrays, cfg)
+        if bool(prop.split):
+            assert float(prop.log_accept) == -np.inf
+        else:
+            assert np.isfinite(float(prop.log_accept))
+            assert len(set(np.asarray(prop.z).tolist())) == 2
+
+
+def test_split_merge_frees_a_chain_stuck_in_a_merged_mode() -> None:
+    # Two subtasks of 6 observations each: goal 0 explains the first half, goal 1 the second
+    # (log-likelihood 0 each), goal 2 both halves at -3 each. The split is worth e^11 more
+    # than the merge at goal 2, but one observation alone gains 3 and pays the CRP's
+    # eta = 1e-6 for a new block: single-site moves stay merged.
+    n_half = 6
+    q = np.zeros((1, 3, 2 * n_half, 2), np.float32)
+    q[0, 0, :n_half] = q[0, 1, n_half:] = (10.0, 0.0)  # its own goal: action 0, surely
+    q[0, 0, n_half:] = q[0, 1, :n_half] = (0.0, 10.0)
+    q[0, 2] = (-2.95, 0.0)  # the compromise: log p(action 0) = -3
+    data = ModelData(jnp.asarray(q), jnp.zeros(2 * n_half, jnp.int32),
+                     jnp.zeros((1, 1), jnp.int32), None)  # fmt: skip
+    hyper = Hyper(alpha=1.0, eta=1e-6, rho=0.5, num_slots=4, discount=0.0)
+    merged = {"z": jnp.zeros(2 * n_half, jnp.int32), "g": jnp.full(4, 2, jnp.int32)}
+    blocks = {}
+    for moves in (0, 1):
+        mcmc = MCMC(BlockedGibbs(cbnirl_model, split_merge=moves), num_warmup=0, num_samples=300,
+                    num_chains=1, progress_bar=False)  # fmt: skip
+        mcmc.run(jax.random.PRNGKey(0), data, hyper, init_params=merged)
+        z = np.asarray(mcmc.get_samples()["z"])
+        blocks[moves] = np.array([len(set(row)) for row in _canonical(z).tolist()])
+    assert (blocks[0] == 1).all()  # single-site Gibbs never leaves the merged state
+    assert (blocks[1][100:] == 2).mean() > 0.9  # the split is found and kept
