@@ -156,11 +156,14 @@ class QPSolver:
             if same_rows:
                 self.qp.update(l_box=data.lb, u_box=data.ub)
             else:
-                # The leg's first preconditioner is kept (proxsuite's default): recomputing it
-                # for every linearisation made failing legs' QPs at high mu slower (measured,
-                # 16 poses a row: TO+BN-IRL at eta 1e-3 63 s against 44, same successes).
-                self.qp.update(g=data.g, C=data.C, l=data.l, u=data.u, l_box=data.lb,
-                               u_box=data.ub)  # fmt: skip
+                # The preconditioner is recomputed for every linearisation. Keeping the leg's
+                # first (proxsuite's default) looked faster on 16 poses a row, then a failing
+                # leg of TO+BN-IRL on bend180 (pose 68 of seed 0) took over 20 minutes, its QPs
+                # at high mu running to their iteration limit; with the update, 5.8 s.
+                self.qp.update(
+                    g=data.g, C=data.C, l=data.l, u=data.u, l_box=data.lb, u_box=data.ub,
+                    update_preconditioner=True,
+                )  # fmt: skip
         self.qp.solve()
         if self.qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
             return None
