@@ -143,12 +143,7 @@ class CollisionDistance:
         the ring's), of which the SQP keeps 4 pairs; building every row and gradient was most
         of a query's cost. Ties break as in :meth:`query` (distance, then contact order).
         """
-        self.set_q(q, gradient)
-        mujoco.mj_collision(self.model, self.data)
-        n = self.data.ncon
-        con = self.data.contact
-        dist = np.array(con.dist[:n])
-        geoms = np.array(con.geom[:n]).reshape(n, 2)
+        dist, geoms = self._collide(q, gradient)
         env = self.static[geoms[:, 0]] | self.static[geoms[:, 1]]
         g = np.where(env, clearance[0], clearance[1]) - dist
         pick: list[int] = []
@@ -173,15 +168,18 @@ class CollisionDistance:
     def _contacts(self, q: np.ndarray, frames: bool) -> CollisionRows:
         """Every pair closer than the cutoff at ``q``, sorted by distance, without gradients
         (``frames``: leave the data ready for them, :meth:`set_q`)."""
+        dist, geoms = self._collide(q, frames)
+        keep = _closest_per_pair(geoms, dist) if len(dist) else np.zeros(0, dtype=int)
+        env = self.static[geoms[keep, 0]] | self.static[geoms[keep, 1]]
+        return self._rows(keep, dist[keep], geoms[keep], env)
+
+    def _collide(self, q: np.ndarray, frames: bool) -> tuple[np.ndarray, np.ndarray]:
+        """``mj_collision`` at ``q``: every contact's distance ``(n,)`` and geoms ``(n, 2)``."""
         self.set_q(q, frames)
         mujoco.mj_collision(self.model, self.data)
         n = self.data.ncon
         con = self.data.contact
-        dist = np.array(con.dist[:n])
-        geoms = np.array(con.geom[:n]).reshape(n, 2)
-        keep = _closest_per_pair(geoms, dist) if n else np.zeros(0, dtype=int)
-        env = self.static[geoms[keep, 0]] | self.static[geoms[keep, 1]]
-        return self._rows(keep, dist[keep], geoms[keep], env)
+        return np.array(con.dist[:n]), np.array(con.geom[:n]).reshape(n, 2)
 
     def _rows(self, idx, dist, geoms, env) -> CollisionRows:
         """Rows of contacts ``idx`` of the last ``mj_collision`` (witness points from the
