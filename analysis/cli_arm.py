@@ -26,8 +26,11 @@ ARM_TEMPERING = "1,0.5,0.25,0.1"
 # observations from all over the demonstration (at eta 10: 0/100 on multibend). Alpha 1000
 # gives 7-15 nats (measured on 12 poses per pipe: eta 10 multibend 12/12).
 ARM_ALPHA = 1000.0
-# Split-merge moves per sweep on the arm (cbnirl.inference.split_merge).
-ARM_SPLIT_MERGE = 0
+# Split-merge moves per sweep on the arm (cbnirl.inference.split_merge). Without them the
+# eta 1e-3 fit's chains stay in the partitions they start in (R-hat of the subgoal count 2.40,
+# bulk ESS 5, Table 1's fit: 4 chains x 3000, tempering); with one move per sweep R-hat 1.0007,
+# ESS 4007, the same mode of 4 subgoals, at 137 s of sampling against 58 s.
+ARM_SPLIT_MERGE = 1
 
 
 SPLIT_MERGE_HELP = (
