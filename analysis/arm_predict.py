@@ -30,11 +30,19 @@ from cbnirl.sim.tool_space import split
 POSE_HEADER = ("x", "y", "z", "ux", "uy", "uz")
 
 
+# Feature distance beyond which a subgoal has no counterpart in a new pipe (PredictConfig.
+# skip_distance). Measured on Table 1's four fits, 8 poses of each pipe: every leg within 0.37
+# but one, 0.98-0.99 in every pose of every pipe, the straight one included: an eta 10
+# partition whose subgoal (relative_orientation 1.1) lies outside its own band (<= 0.15).
+ARM_SKIP_DISTANCE = 0.5
+
+
 def pipe_predict_config(run: Run, seed: int = 0, **overrides: Any) -> PredictConfig:
     """Prediction settings of a pipe run: its tool-roadmap settings, seeded by ``seed``."""
     rm = dict(run.config["problem"]["roadmap"])
     rm["seed"] = seed
     rm.update({k[8:]: overrides.pop(k) for k in list(overrides) if k.startswith("roadmap_")})
+    overrides.setdefault("skip_distance", ARM_SKIP_DISTANCE)
     return PredictConfig(seed=seed, roadmap=ToolRoadmapConfig(**rm), **overrides)
 
 

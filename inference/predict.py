@@ -56,6 +56,10 @@ class PredictConfig:
     # How much worse (in feature distance) the reachable best subgoal may be than the best
     # in-band state anywhere before the band counts as broken and is widened.
     feature_tolerance: float = 0.05
+    # A subgoal whose best reachable match is farther than this in feature distance has no
+    # counterpart in the new world: its leg is skipped (steps 0) instead of driven to a state
+    # that only resembles it. None: never (the 2D default).
+    skip_distance: float | None = None
 
     def validate(self) -> None:
         """Raise :class:`~cbnirl.models.errors.ModelInputError` naming a bad field."""
@@ -63,6 +67,8 @@ class PredictConfig:
             raise ModelInputError(f"tighten: scales must lie in (0, 1), got {self.tighten}")
         if any(s <= 1 for s in self.relax):
             raise ModelInputError(f"relax: scales must exceed 1, got {self.relax}")
+        if self.skip_distance is not None and not self.skip_distance > 0:
+            raise ModelInputError(f"skip_distance must be > 0, got {self.skip_distance}")
         if self.max_steps < 1:
             raise ModelInputError(f"max_steps must be >= 1, got {self.max_steps}")
 
@@ -82,6 +88,7 @@ class Leg(NamedTuple):
     steps: int
     reached: bool
     finish: bool = False  # the closing leg to the goal (LearnedTask.finish)
+    skipped: bool = False  # no counterpart (PredictConfig.skip_distance): not replayed
 
 
 class Prediction(NamedTuple):
@@ -266,6 +273,8 @@ def _replay_leg(roadmap, task, part, allowed, source, cfg, steps_left, target=No
     if mapped is None:
         return [source], Leg(source, float("inf"), constrained, None, None, 0, False)
     goal, dist, scale = mapped
+    if target is None and cfg.skip_distance is not None and dist > cfg.skip_distance:
+        return [source], Leg(goal, dist, constrained, None, None, 0, True, skipped=True)
     if scale is None:
         mask, plan_scale = allowed.copy(), None
         mask[goal] = True

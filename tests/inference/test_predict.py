@@ -144,6 +144,28 @@ def test_partitions_switch_in_order_and_the_goal_ends_the_replay(passage) -> Non
     assert np.flatnonzero(pred.visited == first)[0] < len(pred.visited) - 1
 
 
+def test_a_subgoal_with_no_counterpart_is_skipped_only_past_skip_distance(passage) -> None:
+    world, rm = passage
+    mid = np.array([30.0, 30.0 + 5.0 * 2.0 * np.sin(1.2 * np.pi / 2 + 0.4) / 2.0])
+    near = _part(world, mid)
+    far = near._replace(subgoal_features=near.subgoal_features + 7.0)  # no state is like it
+    task = _task(world, far, _part(world, world.goal))
+    driven = rollout(task, world, rm, PredictConfig())  # None: the nearest match is driven to
+    assert not driven.legs[0].skipped and driven.legs[0].steps > 0
+    dist = driven.legs[0].feature_distance
+    skip = rollout(task, world, rm, PredictConfig(skip_distance=dist - 1e-6))
+    assert skip.legs[0].skipped and skip.legs[0].steps == 0 and skip.legs[0].reached
+    assert skip.reached_goal and skip.visited[-1] == rm.goal
+    assert np.array_equal(skip.visited, rollout(_task(world, task.partitions[1]), world, rm,
+                                                PredictConfig()).visited)  # fmt: skip
+    kept = rollout(task, world, rm, PredictConfig(skip_distance=dist + 1e-6))
+    assert np.array_equal(kept.visited, driven.visited) and not kept.legs[0].skipped
+    # A match within reach is never skipped.
+    assert (
+        not rollout(_task(world, near), world, rm, PredictConfig(skip_distance=1.0)).legs[0].skipped
+    )
+
+
 def test_prediction_is_reproducible_and_seeded(passage) -> None:
     world, _ = passage
     task = _task(world, _part(world, world.goal, [RATIO], [0.5], [0.2]))
@@ -161,7 +183,10 @@ def test_a_task_only_replays_in_a_world_with_the_same_features(passage) -> None:
         predict(task, semicircle(), PredictConfig(roadmap=RoadmapConfig(n_states=500)))
 
 
-@pytest.mark.parametrize("bad", [{"tighten": (1.5,)}, {"relax": (0.5,)}, {"max_steps": 0}], ids=str)
+BAD_SETTINGS = [{"tighten": (1.5,)}, {"relax": (0.5,)}, {"max_steps": 0}, {"skip_distance": 0.0}]
+
+
+@pytest.mark.parametrize("bad", BAD_SETTINGS, ids=str)
 def test_bad_prediction_settings_are_named(bad) -> None:
     with pytest.raises(ModelInputError, match=next(iter(bad))):
         PredictConfig(**bad).validate()
