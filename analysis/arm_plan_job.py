@@ -117,7 +117,7 @@ def arm_task(run: Any) -> Any:
     return task_from_mode(run.problem, run.layout, mode, LEG_RULE, HELD_EXCLUDE)
 
 
-def _learned_planner(run: Any, n_states: int | None, seed: int) -> Planner:
+def _learned_planner(run: Any, n_states: int | None, seed: int, build: Any) -> Planner:
     from cbnirl.analysis.arm_predict import pipe_predict_config
     from cbnirl.inference.arm_plan import PlanConfig, plan_task
 
@@ -126,13 +126,13 @@ def _learned_planner(run: Any, n_states: int | None, seed: int) -> Planner:
 
     def plan(world, q0, k, scene, kin):
         cfg = pipe_predict_config(run, seed=seed + k, **extra)
-        out, pred = plan_task(task, world, q0, cfg, PlanConfig(), scene, kin)
+        out, pred = plan_task(task, world, q0, cfg, PlanConfig(), scene, kin, build)
         return out, {"replay_reached": bool(pred.reached_goal), "replay_legs": len(pred.legs)}
 
     return plan
 
 
-def _dijkstra_planner(run: Any, n_states: int | None, seed: int) -> Planner:
+def _dijkstra_planner(run: Any, n_states: int | None, seed: int, build: Any) -> Planner:
     from cbnirl.inference.arm_baselines import plan_dijkstra
     from cbnirl.sim.tool_roadmap import ToolRoadmapConfig
 
@@ -141,7 +141,7 @@ def _dijkstra_planner(run: Any, n_states: int | None, seed: int) -> Planner:
 
     def plan(world, q0, k, scene, kin):
         cfg = ToolRoadmapConfig(**{**rm, "seed": seed + k})
-        return plan_dijkstra(world, q0, cfg, scene, kin), {}
+        return plan_dijkstra(world, q0, cfg, scene, kin, build), {}
 
     return plan
 
@@ -279,13 +279,21 @@ def _planner(
     seed: int,
     reward_file: str | None,
     out: dict[str, Any],
+    roadmap_cache: str | None = None,
 ) -> Planner:
+    from cbnirl.sim.tool_roadmap import build_tool_roadmap
+
+    build = build_tool_roadmap
+    if roadmap_cache is not None:
+        from cbnirl.analysis.roadmap_cache import cached_builder
+
+        build = cached_builder(roadmap_cache)
     if method == "learned":
-        return _learned_planner(run, n_states, seed)
+        return _learned_planner(run, n_states, seed, build)
     if method == "human":
         return _human_planner()
     if method == "dijkstra":
-        return _dijkstra_planner(run, n_states, seed)
+        return _dijkstra_planner(run, n_states, seed, build)
     if reward_file is not None:
         reward = load_reward(reward_file)
     else:
@@ -311,6 +319,7 @@ def plan_initial_poses(
     digest: str | None = None,
     keep_paths: bool = False,
     progress: bool = False,
+    roadmap_cache: str | None = None,
 ) -> dict[str, Any]:
     """Plan initial poses of ``pipe`` with one method (module docstring).
 
@@ -341,6 +350,10 @@ def plan_initial_poses(
         Add each plan's joint path ``q`` (T, 6) to its record.
     progress : bool
         A tqdm bar over the poses (stderr).
+    roadmap_cache : str, optional
+        A folder of roadmaps shared with other plans of the same poses
+        (:mod:`cbnirl.analysis.roadmap_cache`): the replay's and Dijkstra's roadmaps are read
+        from it where there, written to it where not. The plans are the same without it.
 
     Returns
     -------
@@ -368,7 +381,7 @@ def plan_initial_poses(
         raise ValueError(f"{guarded}: changed since the plans were set up (digest differs)")
     run = load_run(run_dir)[0] if run_dir is not None else None
     out: dict[str, Any] = {"seconds": {}}
-    planner = _planner(method, run, n_states, seed, reward_file, out)
+    planner = _planner(method, run, n_states, seed, reward_file, out, roadmap_cache)
     t0 = time.perf_counter()
     base, poses = initial_poses(pipe, n_poses, seed)
     _, scene, kin = _pipe_setup(*_pipe_key(pipe))

@@ -141,6 +141,13 @@ def _add_plan_parser(asub: argparse._SubParsersAction) -> None:
         type=Path,
         help="maxent: a reward JSON (a maxent results file) instead of fitting on RUN_DIR",
     )
+    plan.add_argument(
+        "--roadmap-cache",
+        type=Path,
+        metavar="DIR",
+        help="folder of roadmaps shared between plans of the same poses (another method, the "
+        "same --seed): read where there, written where not; the plans are the same without it",
+    )
     plan.add_argument("--out", type=Path, required=True, help="results JSON to write")
     plan.add_argument("--force", action="store_true", help="overwrite an existing file")
     plan.add_argument("--no-progress", action="store_true", help="hide progress bars")
@@ -342,6 +349,9 @@ def _plan_inputs(args: argparse.Namespace) -> None:
     _check_out(args.out, args.force)
     _pose_indices(args.poses, args.initial_poses)
     load_pipe_world(args.pipe)  # names the pipe file and field if it is bad
+    if args.roadmap_cache is not None and args.roadmap_cache.exists():
+        if not args.roadmap_cache.is_dir():
+            raise ArmUsageError(f"--roadmap-cache {args.roadmap_cache}: not a folder")
     if args.method == "learned" and args.run_dir is None:
         raise ArmUsageError("--method learned: give the RUN_DIR of `cbnirl arm fit`")
     if args.method == "maxent" and args.run_dir is None and args.reward is None:
@@ -374,7 +384,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         "n_states": args.n_states,
         "reward_file": None if args.reward is None else str(args.reward),
     }
-    result = plan_initial_poses(**config, progress=not args.no_progress)
+    cache = None if args.roadmap_cache is None else str(args.roadmap_cache)
+    result = plan_initial_poses(**config, progress=not args.no_progress, roadmap_cache=cache)
     atomic_write_json(
         args.out, {**result, "config": config, "provenance": provenance(config, args.seed)}
     )

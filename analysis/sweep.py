@@ -2,8 +2,10 @@
 
 Layout of ``out_dir``::
 
-    tasks/<key>.json    {"key", "kwargs", "seconds", "result", "provenance"} per finished task
-    failed/<key>.json   {"key", "kwargs", "seconds", "error", "traceback", "provenance"}
+    tasks/<key>.json    {"key", "kwargs", "options", "seconds", "result", "provenance"} per
+                        finished task
+    failed/<key>.json   {"key", "kwargs", "options", "seconds", "error", "traceback",
+                        "provenance"}
 
 Results are written by this (the parent) process, atomically, as each task finishes, so a killed
 sweep loses only the tasks that were running, and Ray workers need no shared file system. A
@@ -50,11 +52,17 @@ class Task:
     and functions of ``__main__`` by value (see ``cloudpickle.register_pickle_by_value`` for a
     module workers cannot import). Or a ``"module:function"`` string, imported only in workers,
     which keeps heavy imports (JAX) out of the parent. ``kwargs`` must be JSON-serialisable.
+
+    ``options`` are passed to ``fn`` with ``kwargs`` but are not part of the task's identity: a
+    rerun with other options still skips the finished task. They are for settings that do not
+    change the result, e.g. a cache folder shared between tasks; JSON-serialisable too, and
+    recorded in the result file.
     """
 
     key: str
     fn: Callable[..., dict[str, Any]] | str
     kwargs: dict[str, Any] = field(default_factory=dict)
+    options: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -95,11 +103,13 @@ def _check_tasks(tasks: list[Task]) -> None:
                 "'._=+-', starting with a letter or digit"
             )
         try:
-            _canon(task.kwargs)
+            _canon(task.kwargs), _canon(task.options)
         except (TypeError, ValueError) as exc:
             raise SweepError(
-                f"task {task.key!r}: kwargs must be JSON-serialisable ({exc})"
+                f"task {task.key!r}: kwargs and options must be JSON-serialisable ({exc})"
             ) from None
+        if both := sorted(set(task.kwargs) & set(task.options)):
+            raise SweepError(f"task {task.key!r}: {', '.join(both)} both in kwargs and options")
     # Case-folded: keys that differ only in case are one file on macOS and Windows.
     counts = Counter(task.key.casefold() for task in tasks)
     if dupes := sorted(key for key, n in counts.items() if n > 1):
@@ -159,7 +169,8 @@ def run_sweep(
     Parameters
     ----------
     tasks
-        The sweep; keys unique. Tasks with a result file of the same kwargs are skipped.
+        The sweep; keys unique. Tasks with a result file of the same kwargs are skipped
+        (whatever their options).
     out_dir
         Folder of ``tasks/<key>.json`` and ``failed/<key>.json`` (created if missing).
     executor
@@ -185,7 +196,8 @@ def run_sweep(
     ------
     SweepError
         Before any task runs: bad executor options, a key that is not filename-safe or not
-        unique, kwargs that are not JSON-serialisable, a result file with other kwargs.
+        unique, kwargs or options that are not JSON-serialisable or share a name, a result file
+        with other kwargs.
     """
     start = time.perf_counter()
     tasks = list(tasks)
@@ -195,13 +207,15 @@ def run_sweep(
     todo = [task for task in tasks if not _finished(out, task)]
     _tidy(out)
     kwargs = {task.key: json.loads(_canon(task.kwargs)) for task in todo}
+    options = {task.key: json.loads(_canon(task.options)) for task in todo}
     if executor == "local":
         workers = workers or os.cpu_count() or 1
     # In-process tasks get the function itself: no pickling, breakpoints and module state work.
     inprocess = executor == "local" and workers == 1
     cache: dict[int, bytes | str] = {}
     jobs = [
-        (task.key, task.fn if inprocess else _ship(task.fn, cache), task.kwargs) for task in todo
+        (task.key, task.fn if inprocess else _ship(task.fn, cache), {**task.kwargs, **task.options})
+        for task in todo
     ]
     # Once per sweep: git and package metadata cost milliseconds, tasks can be many.
     prov = (
@@ -217,7 +231,7 @@ def run_sweep(
     )
 
     def on_outcome(key: str, outcome: dict[str, Any]) -> None:
-        record = {"key": key, "kwargs": kwargs[key], **outcome}
+        record = {"key": key, "kwargs": kwargs[key], "options": options[key], **outcome}
         record.pop("ok")
         record["provenance"] = {**prov, "created": datetime.now(UTC).isoformat(timespec="seconds")}
         if outcome["ok"]:

@@ -6,6 +6,7 @@ kinematics along it. No learning: collision avoidance is specified by hand, as i
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import numpy as np
 from scipy.sparse import csr_matrix
@@ -60,12 +61,15 @@ def plan_dijkstra(
     roadmap: ToolRoadmapConfig | None = None,
     scene: ArmScene | None = None,
     kin: ArmKinematics | None = None,
+    build: Callable[..., ToolRoadmap] = build_tool_roadmap,
 ) -> TaskPlan:
-    """The Dijkstra baseline from arm pose ``q0`` (``world`` starts at its clamp pose)."""
+    """The Dijkstra baseline from arm pose ``q0`` (``world`` starts at its clamp pose);
+    ``build`` builds the roadmap, called as :func:`~cbnirl.sim.tool_roadmap.build_tool_roadmap`
+    is (a cache of roadmaps shared between plans passes its own)."""
     t0 = time.perf_counter()
     scene = scene or ArmScene(world.pipe)
     kin = kin or ArmKinematics()
-    rm = build_tool_roadmap(world, roadmap or ToolRoadmapConfig(), progress=False)
+    rm = build(world, roadmap or ToolRoadmapConfig(), progress=False)
     path = shortest_free_path(world, rm)
     q0 = np.asarray(q0, float)
     if path is None:

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import functools
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
@@ -63,6 +64,7 @@ from cbnirl.sim.sqp import (
     SQPResult,
     plan_leg,
 )
+from cbnirl.sim.tool_roadmap import ToolRoadmap, build_tool_roadmap
 from cbnirl.sim.tool_space import interpolate, split
 
 INITS = ("band", "replay", "line")
@@ -584,17 +586,19 @@ def plan_task(
     cfg: PlanConfig | None = None,
     scene: ArmScene | None = None,
     kin: ArmKinematics | None = None,
+    build_roadmap: Callable[..., ToolRoadmap] = build_tool_roadmap,
 ) -> tuple[TaskPlan, Prediction]:
     """TO + a learned task (CBN-IRL with its constraints, BN-IRL without) from arm pose ``q0``.
 
     ``world`` must start at the clamp pose of ``q0``; the replay maps the subgoals, the SQP
-    plans each leg. Returns the plan and the replay it came from.
+    plans each leg. Returns the plan and the replay it came from. ``build_roadmap`` builds the
+    replay's roadmap (:func:`~cbnirl.inference.pipe_replay.predict_pipe`'s ``build``).
     """
     cfg = cfg or PlanConfig()
     cfg.validate()
     scene = scene or ArmScene(world.pipe)
     kin = kin or ArmKinematics()
-    pred = predict_pipe(task, world, predict_cfg)
+    pred = predict_pipe(task, world, predict_cfg, build=build_roadmap)
     if not pred.reached_goal:
         plan = TaskPlan(np.asarray(q0)[None], (), False, False, "the replay did not reach", 0.0)
         return plan, pred

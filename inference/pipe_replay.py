@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -23,18 +24,26 @@ from cbnirl.inference.predict import (
 )
 from cbnirl.inference.task import LearnedTask
 from cbnirl.sim.pipe_world import TOOL_FEATURES, PipeWorld
-from cbnirl.sim.tool_roadmap import build_tool_roadmap
+from cbnirl.sim.tool_roadmap import ToolRoadmap, build_tool_roadmap
 
 
 def predict_pipe(
-    task: LearnedTask, world: PipeWorld, cfg: PredictConfig, progress: bool = False
+    task: LearnedTask,
+    world: PipeWorld,
+    cfg: PredictConfig,
+    progress: bool = False,
+    build: Callable[..., ToolRoadmap] = build_tool_roadmap,
 ) -> Prediction:
-    """Build the pipe world's tool-pose roadmap (seeded by ``cfg.seed``) and replay ``task``."""
+    """Build the pipe world's tool-pose roadmap (seeded by ``cfg.seed``) and replay ``task``.
+
+    ``build`` is called as :func:`~cbnirl.sim.tool_roadmap.build_tool_roadmap` is (a cache of
+    roadmaps shared between plans passes its own).
+    """
     cfg.validate()
     check_features(task, TOOL_FEATURES, world.source)
     t0 = time.perf_counter()
     rm_cfg = dataclasses.replace(cfg.roadmap, seed=cfg.seed)
-    roadmap = build_tool_roadmap(world, rm_cfg, progress=progress)
+    roadmap = build(world, rm_cfg, progress=progress)
     built = time.perf_counter() - t0
     pred, repaired = lazy_rollout(task, world, roadmap, cfg)
     return pred._replace(seconds={"roadmap": built, **pred.seconds, "repaired_edges": repaired})

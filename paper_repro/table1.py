@@ -10,7 +10,9 @@ converged and collision free, far end reached, the pipe threaded through the rin
 
 Rows: TO+Human, TO+MaxEnt, TO+BN-IRL and TO+CBN-IRL (each at eta 1e-3 and 10), Dijkstra.
 Resumable sweeps under ``runs/table1``: ``fits`` (one per model and eta, run directories in
-``fits/runs/``, then the MaxEnt reward) and ``plans`` (one per pipe, row and chunk of poses).
+``fits/runs/``, then the MaxEnt reward) and ``plans`` (one per pipe, row and chunk of poses);
+``roadmaps`` holds each initial pose's roadmap, built by the first row that needs it and read by
+the others (about 0.7 MB each, 400 in all).
 Results in ``paper_repro/results/table1/``: ``table1.{csv,json,png,md}`` and
 ``table1_multibend.png``, a filmstrip of one TO+CBN-IRL pass of the multibend pipe.
 """
@@ -148,6 +150,8 @@ def plan_tasks(
     chunks = [list(range(a, min(a + args.chunk, args.n_poses)))
               for a in range(0, args.n_poses, args.chunk)]  # fmt: skip
     common = {"n_poses": args.n_poses, "seed": args.pose_seed}
+    # Pose k's roadmap is the same in every row that uses one: built once, read by the others.
+    options = {"roadmap_cache": str(args.out / "roadmaps")}
     per_row = []
     for method, eta in rows_of(args):
         row = fit_key(method, eta)
@@ -168,7 +172,7 @@ def plan_tasks(
             for pipe in args.pipes:
                 key = f"{pipe}_{row}_poses={c[0]:03d}-{c[-1]:03d}"
                 task_kwargs = {**kwargs, **common, "pipe": pipe, "pose_indices": c}
-                out.append((row, Task(key, TASK_FN, task_kwargs)))
+                out.append((row, Task(key, TASK_FN, task_kwargs, options)))
     return out
 
 

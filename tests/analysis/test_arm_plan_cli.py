@@ -56,9 +56,11 @@ def test_learned_plan_writes_results_and_prints_a_json_line(run_dir, tmp_path, c
 def test_dijkstra_needs_no_run(tmp_path, capsys) -> None:
     out = tmp_path / "dij.json"
     args = ["--pipe", "straight", "--initial-poses", "1", "--method", "dijkstra"]
-    assert _plan(*args, "--n-states", "1500", "--out", str(out)) == 0
+    cache = tmp_path / "roadmaps"
+    assert _plan(*args, "--n-states", "1500", "--roadmap-cache", str(cache), "--out", str(out)) == 0
     line = _last_json(capsys)
     assert line["label"] == "Dijkstra" and line["n"] == 1
+    assert len(list(cache.glob("*.npz"))) == 1  # the pose's roadmap, for the other methods
     assert json.loads(out.read_text())["poses"][0]["legs"] == 0  # no SQP legs: IK along a path
 
 
@@ -86,6 +88,7 @@ BAD = {
     "not a json out": (["--out-suffix", ".csv"], "--out"),
     "tiny roadmap": (["--n-states", "10"], "--n-states"),
     "reward without maxent": (["--reward", "r.json"], "--reward"),
+    "roadmap cache is a file": (["--roadmap-cache", __file__], "--roadmap-cache"),
 }
 
 

@@ -173,6 +173,21 @@ def test_a_result_with_other_kwargs_is_an_error_not_reused(tmp_path, tasks_mod):
     assert tasks_mod.markers(tmp_path / "m") == {0: 1, 1: 1}  # nothing ran
 
 
+def test_options_reach_the_task_but_are_not_its_identity(tmp_path, tasks_mod):
+    def with_delay(delay: float) -> list[Task]:
+        return [Task(t.key, t.fn, t.kwargs, {"delay": delay})
+                for t in squares(tasks_mod, 2, tmp_path / "m")]  # fmt: skip
+
+    run_sweep(with_delay(0.0), tmp_path / "out", workers=2, progress=False)
+    records = collect(tmp_path / "out")
+    assert [r["result"]["y"] for r in records] == [0, 1]
+    assert records[0]["options"] == {"delay": 0.0} and "delay" not in records[0]["kwargs"]
+    # Other options: the finished tasks are still finished, nothing reruns.
+    again = run_sweep(with_delay(0.5), tmp_path / "out", workers=2, progress=False)
+    assert (again.done, again.skipped) == (0, 2)
+    assert tasks_mod.markers(tmp_path / "m") == {0: 1, 1: 1}
+
+
 def test_an_unreadable_result_is_recomputed(tmp_path, tasks_mod):
     tasks = squares(tasks_mod, 1, tmp_path / "m")
     (tmp_path / "tasks").mkdir()
@@ -192,6 +207,8 @@ def test_an_unreadable_result_is_recomputed(tmp_path, tasks_mod):
         ([Task("a b", dict)], "not filename-safe"),
         ([Task("", dict)], "not filename-safe"),
         ([Task("a", dict, {"x": object()})], "JSON-serialisable"),
+        ([Task("a", dict, {}, {"x": object()})], "JSON-serialisable"),
+        ([Task("a", dict, {"x": 1}, {"x": 2})], "x both in kwargs and options"),
         ([Task("a", 3)], "callable"),
         ([Task("a", "json.loads")], "module:function"),
     ],
