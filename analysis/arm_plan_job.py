@@ -40,6 +40,7 @@ from cbnirl.sim.arm_scene import ArmScene
 from cbnirl.sim.initial_poses import InitialPoses, sample_initial_poses
 from cbnirl.sim.kinematics import ArmKinematics
 from cbnirl.sim.pipe_world import PipeWorld, load_pipe_world, pipe_world
+from cbnirl.sim.tool_roadmap import RoadmapBuilder
 from cbnirl.sim.tool_space import split
 
 METHODS = ("learned", "human", "maxent", "dijkstra")
@@ -117,7 +118,7 @@ def arm_task(run: Any) -> Any:
     return task_from_mode(run.problem, run.layout, mode, LEG_RULE, HELD_EXCLUDE)
 
 
-def _learned_planner(run: Any, n_states: int | None, seed: int, build: Any) -> Planner:
+def _learned_planner(run: Any, n_states: int | None, seed: int, build: RoadmapBuilder) -> Planner:
     from cbnirl.analysis.arm_predict import pipe_predict_config
     from cbnirl.inference.arm_plan import PlanConfig, plan_task
 
@@ -132,7 +133,7 @@ def _learned_planner(run: Any, n_states: int | None, seed: int, build: Any) -> P
     return plan
 
 
-def _dijkstra_planner(run: Any, n_states: int | None, seed: int, build: Any) -> Planner:
+def _dijkstra_planner(run: Any, n_states: int | None, seed: int, build: RoadmapBuilder) -> Planner:
     from cbnirl.inference.arm_baselines import plan_dijkstra
     from cbnirl.sim.tool_roadmap import ToolRoadmapConfig
 

@@ -349,9 +349,9 @@ def _plan_inputs(args: argparse.Namespace) -> None:
     _check_out(args.out, args.force)
     _pose_indices(args.poses, args.initial_poses)
     load_pipe_world(args.pipe)  # names the pipe file and field if it is bad
-    if args.roadmap_cache is not None and args.roadmap_cache.exists():
-        if not args.roadmap_cache.is_dir():
-            raise ArmUsageError(f"--roadmap-cache {args.roadmap_cache}: not a folder")
+    cache = args.roadmap_cache
+    if cache is not None and cache.exists() and not cache.is_dir():
+        raise ArmUsageError(f"--roadmap-cache {cache}: not a folder")
     if args.method == "learned" and args.run_dir is None:
         raise ArmUsageError("--method learned: give the RUN_DIR of `cbnirl arm fit`")
     if args.method == "maxent" and args.run_dir is None and args.reward is None:

@@ -19,7 +19,6 @@ from __future__ import annotations
 import hashlib
 import json
 import warnings
-from collections.abc import Callable
 from functools import lru_cache
 from pathlib import Path
 
@@ -27,9 +26,13 @@ import numpy as np
 
 from cbnirl.analysis.io import atomic_write
 from cbnirl.sim.pipe_world import PipeWorld
-from cbnirl.sim.tool_roadmap import ToolRoadmap, ToolRoadmapConfig, build_tool_roadmap
+from cbnirl.sim.tool_roadmap import (
+    RoadmapBuilder,
+    ToolRoadmap,
+    ToolRoadmapConfig,
+    build_tool_roadmap,
+)
 
-RoadmapBuilder = Callable[[PipeWorld, ToolRoadmapConfig, bool], ToolRoadmap]
 _ARRAYS = ("states", "neighbors", "features", "collision")
 
 

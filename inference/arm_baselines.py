@@ -6,7 +6,6 @@ kinematics along it. No learning: collision avoidance is specified by hand, as i
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 
 import numpy as np
 from scipy.sparse import csr_matrix
@@ -17,7 +16,12 @@ from cbnirl.sim.arm_scene import ArmScene
 from cbnirl.sim.ik import home_posture, track_poses
 from cbnirl.sim.kinematics import ArmKinematics
 from cbnirl.sim.pipe_world import PipeWorld
-from cbnirl.sim.tool_roadmap import ToolRoadmap, ToolRoadmapConfig, build_tool_roadmap
+from cbnirl.sim.tool_roadmap import (
+    RoadmapBuilder,
+    ToolRoadmap,
+    ToolRoadmapConfig,
+    build_tool_roadmap,
+)
 from cbnirl.sim.tool_space import split
 
 MAX_REPAIRS = 50
@@ -61,7 +65,7 @@ def plan_dijkstra(
     roadmap: ToolRoadmapConfig | None = None,
     scene: ArmScene | None = None,
     kin: ArmKinematics | None = None,
-    build: Callable[..., ToolRoadmap] = build_tool_roadmap,
+    build: RoadmapBuilder = build_tool_roadmap,
 ) -> TaskPlan:
     """The Dijkstra baseline from arm pose ``q0`` (``world`` starts at its clamp pose);
     ``build`` builds the roadmap, called as :func:`~cbnirl.sim.tool_roadmap.build_tool_roadmap`

@@ -40,7 +40,6 @@ from __future__ import annotations
 
 import functools
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
@@ -64,7 +63,7 @@ from cbnirl.sim.sqp import (
     SQPResult,
     plan_leg,
 )
-from cbnirl.sim.tool_roadmap import ToolRoadmap, build_tool_roadmap
+from cbnirl.sim.tool_roadmap import RoadmapBuilder, build_tool_roadmap
 from cbnirl.sim.tool_space import interpolate, split
 
 INITS = ("band", "replay", "line")
@@ -586,7 +585,7 @@ def plan_task(
     cfg: PlanConfig | None = None,
     scene: ArmScene | None = None,
     kin: ArmKinematics | None = None,
-    build_roadmap: Callable[..., ToolRoadmap] = build_tool_roadmap,
+    build_roadmap: RoadmapBuilder = build_tool_roadmap,
 ) -> tuple[TaskPlan, Prediction]:
     """TO + a learned task (CBN-IRL with its constraints, BN-IRL without) from arm pose ``q0``.
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable
 
 import numpy as np
 
@@ -24,7 +23,7 @@ from cbnirl.inference.predict import (
 )
 from cbnirl.inference.task import LearnedTask
 from cbnirl.sim.pipe_world import TOOL_FEATURES, PipeWorld
-from cbnirl.sim.tool_roadmap import ToolRoadmap, build_tool_roadmap
+from cbnirl.sim.tool_roadmap import RoadmapBuilder, build_tool_roadmap
 
 
 def predict_pipe(
@@ -32,7 +31,7 @@ def predict_pipe(
     world: PipeWorld,
     cfg: PredictConfig,
     progress: bool = False,
-    build: Callable[..., ToolRoadmap] = build_tool_roadmap,
+    build: RoadmapBuilder = build_tool_roadmap,
 ) -> Prediction:
     """Build the pipe world's tool-pose roadmap (seeded by ``cfg.seed``) and replay ``task``.
 

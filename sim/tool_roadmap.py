@@ -20,6 +20,7 @@ the state itself; states outside the start's strongly connected component are dr
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import NamedTuple
 
@@ -103,6 +104,11 @@ class ToolRoadmap(NamedTuple):
     start: int
     goal: int
     collision: np.ndarray  # (S,) bool
+
+
+# What builds a roadmap, called as build_tool_roadmap is: (world, config, progress=...). The
+# replay and Dijkstra take one, so a cache of roadmaps shared between plans can pass its own.
+RoadmapBuilder = Callable[..., ToolRoadmap]
 
 
 def _normal_offsets(t: np.ndarray, sigma: float, rng: np.random.Generator) -> np.ndarray:
