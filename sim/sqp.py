@@ -341,7 +341,7 @@ def plan_leg(problem: LegProblem, config: SQPConfig = _DEFAULT_CONFIG) -> SQPRes
         q = np.tile(problem.q0, (problem.n_waypoints, 1))
     points = np.column_stack([np.arange(1, len(q)), np.zeros(len(q) - 1)])
     st = _State(q, points, config.mu_init, config.trust_init, 0)
-    solver = QPSolver(config.qp_eps, config.qp_max_iter)
+    solver = QPSolver(config.qp_eps, config.qp_max_iter, config.qp_max_iter_in)
     converged = dense_free = False
     if not reason:
         st, converged, dense_free = _optimise_dense(ctx, st, solver)

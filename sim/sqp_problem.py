@@ -207,10 +207,16 @@ class SQPConfig:
     dense_step: float = 0.02  # rad of the largest joint motion between dense samples
     dense_rounds: int = 5  # times the dense check may add points and re-optimise
     qp_eps: float = 1e-8  # proxsuite's absolute tolerance
-    # proxsuite iterations per QP. Converging QPs took at most 247 (5 bend180 plans, 592
-    # QPs); near the penalty cap a QP can take 20,000 at ~2 s, and one failing leg with
-    # 200 such solves took 500 s. A QP that stops here counts as failed (the box shrinks).
-    qp_max_iter: int = 2000
+    # proxsuite's outer (augmented Lagrangian) iterations per QP, and its inner (semismooth
+    # Newton) iterations per outer one. A QP stopped by either counts as failed (the box
+    # shrinks). Measured on 1,700 solved QPs (TO+CBN-IRL at eta 10 on bend180, TO+BN-IRL at
+    # eta 1e-3 on bend180 and multibend): at most 135 outer iterations and 71 inner ones per
+    # outer. Near the penalty cap a QP could run 2000 outer iterations (~2 s); at mu = 10 two
+    # QPs of TO+BN-IRL's multibend pose 47 ran 2000 x 1500 inner iterations (proxsuite's
+    # default cap), 160 s each (that pose: 325 s, 26 s with the caps at 1000 and 150). The caps
+    # bound a QP at 75,000 inner iterations, ~4 s.
+    qp_max_iter: int = 500
+    qp_max_iter_in: int = 150
     ik_restarts: int = 5  # for the default initial trajectory
 
 

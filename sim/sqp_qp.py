@@ -127,9 +127,10 @@ class QPSolver:
     """A proxsuite dense QP kept between solves of the same shape (then updated and
     warm-started from the previous solution), rebuilt when the shape changes."""
 
-    def __init__(self, eps: float, max_iter: int = 2000) -> None:
+    def __init__(self, eps: float, max_iter: int = 500, max_iter_in: int = 150) -> None:
         self.eps = eps
         self.max_iter = max_iter
+        self.max_iter_in = max_iter_in
         self.qp = None
         self.shape: tuple[int, int] | None = None
         self.solves = 0
@@ -145,7 +146,7 @@ class QPSolver:
             # The slack QP is always feasible; proxsuite's default infeasibility test (1e-4)
             # misfires on its unbounded slack directions.
             s.eps_primal_inf = 1e-12
-            s.max_iter = self.max_iter
+            s.max_iter, s.max_iter_in = self.max_iter, self.max_iter_in
             s.initial_guess = proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
             self.qp.init(data.H, data.g, None, None, data.C, data.l, data.u, data.lb, data.ub)
             self.shape = shape

@@ -32,6 +32,25 @@ def test_fresh_solvers_return_identical_solutions() -> None:
         np.testing.assert_array_equal(x, solutions[0])
 
 
+def test_a_qp_stopped_by_its_iteration_caps_counts_as_failed() -> None:
+    # The caps bound a QP's work at about max_iter * max_iter_in inner iterations
+    # (SQPConfig.qp_max_iter, qp_max_iter_in): a QP that needs more gives None (the SQP then
+    # shrinks its box) rather than running for minutes.
+    data = _random_qp(np.random.default_rng(12))
+    full = QPSolver(1e-8)
+    assert full.solve(data, same_rows=False) is not None
+    need = full.qp.results.info
+    assert need.iter_ext > 3 and need.iter > 2 * need.iter_ext
+    assert QPSolver(1e-8, max_iter=need.iter_ext - 1).solve(data, same_rows=False) is None
+    # The inner cap alone moves work to outer iterations, each bounded.
+    inner = QPSolver(1e-8, max_iter_in=1)
+    assert inner.solve(data, same_rows=False) is not None
+    assert inner.qp.results.info.iter <= 2 * inner.qp.results.info.iter_ext
+    capped = QPSolver(1e-8, max_iter=3, max_iter_in=2)
+    assert capped.solve(data, same_rows=False) is None
+    assert capped.qp.results.info.iter <= 3 * 2
+
+
 def test_a_later_import_of_proxsuite_gets_the_same_build() -> None:
     # In a fresh process: the planner first, then proxsuite and qpsolvers (which would load a
     # second, clashing build if the first were not registered as `proxsuite`).
