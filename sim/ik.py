@@ -417,7 +417,12 @@ def track_poses(
     ok : array (T,) bool
         Which poses were reached within tolerance.
     """
-    options.setdefault("restarts", 0)
+    # Without restarts each pose is solved in numpy on MuJoCo's kinematics (the same solver,
+    # ~30x faster at batch 1: cbnirl.sim.ik_single); restarts need the batched torch solver.
+    from cbnirl.sim import ik_single  # it reads this module's settings
+
+    restarts = options.pop("restarts", 0)
+    tk = None if restarts else ik_single.tool_kinematics(kin.xml)
     p, u = np.asarray(p, float).reshape(-1, 3), np.asarray(u, float).reshape(-1, 3)
     q_prev = np.asarray(q0, float).reshape(6)
     out, ok = np.zeros((len(p), 6)), np.zeros(len(p), dtype=bool)
@@ -425,8 +430,11 @@ def track_poses(
         posture = np.array(np.broadcast_to(np.asarray(posture, float), (len(p), 6)))
     for t in range(len(p)):
         pull = None if posture is None else posture[t]
-        res = solve_ik(kin, p[t], u[t], q_prev, posture=pull, **options)
-        out[t], ok[t] = res.q[0], res.success[0]
+        if tk is None:
+            res = solve_ik(kin, p[t], u[t], q_prev, restarts=restarts, posture=pull, **options)
+            out[t], ok[t] = res.q[0], res.success[0]
+        else:
+            out[t], ok[t] = ik_single.solve_one(tk, p[t], u[t], q_prev, posture=pull, **options)[:2]
         if ok[t]:  # a failed pose is no good start for the next one
             q_prev = out[t]
     return out, ok

@@ -60,6 +60,7 @@ class ArmKinematics:
     """Batched flange poses and Jacobians of configurations ``q (B, 6)`` (torch, float64)."""
 
     def __init__(self, xml: str | None = None) -> None:
+        self.xml = xml  # None: the UR5e of ur5e_mjcf()
         self.chain = arm_chain(xml)
         self.offset = torch.as_tensor(flange_offset(xml), dtype=torch.float64)
 
