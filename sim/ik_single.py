@@ -67,6 +67,17 @@ class ToolKinematics:
         axis = self.data.site_xmat[self.site].reshape(3, 3)[:, 2].copy()
         return self._jac.copy(), here, axis
 
+    def poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Clamp centres and ring axes ``(n, 3)`` at configurations ``q (n, 6)``."""
+        q = np.asarray(q, float).reshape(-1, 6)
+        p, u = np.empty((len(q), 3)), np.empty((len(q), 3))
+        for i, x in enumerate(q):
+            self.data.qpos[:] = x
+            mujoco.mj_kinematics(self.model, self.data)
+            p[i] = self.data.site_xpos[self.site]
+            u[i] = self.data.site_xmat[self.site].reshape(3, 3)[:, 2]
+        return p, u
+
 
 _LOCAL = threading.local()
 

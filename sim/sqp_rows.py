@@ -41,7 +41,7 @@ import torch
 
 from cbnirl.sim.arm_scene import CLAMP_MOUNT
 from cbnirl.sim.collision_distance import CollisionDistance
-from cbnirl.sim.ik import tool_forward
+from cbnirl.sim.ik_single import tool_kinematics
 from cbnirl.sim.sqp_problem import FeatureConstraint, LegProblem, SQPConfig
 from cbnirl.sim.tool_features_torch import (
     FEATURE_RANGES,
@@ -260,18 +260,21 @@ def evaluate_rows(ctx: Context, q: np.ndarray, points: np.ndarray, jacobian: boo
         Rows in the order goal, features (waypoint by waypoint), collision (point by point).
     """
     prob, free = ctx.problem, q[1:]
-    with torch.no_grad():
-        p, u = (t.numpy() for t in tool_forward(prob.kin, free))
+    # Values from MuJoCo's forward kinematics: the same clamp poses as pytorch-kinematics' to
+    # ~1e-8 m (tests/sim/test_ik_single.py), ~10x faster for a trajectory (1.2 ms a call was
+    # 11 % of a TO+CBN-IRL row's time), and one model for the trial steps and the
+    # linearisations alike. The Jacobians come from pytorch-kinematics.
+    p, u = tool_kinematics(prob.kin.xml).poses(free)
     goal_jac = None
     if jacobian:
         goal_jac = prob.kin.tool_jacobian(free[-1:], CLAMP_MOUNT)[0][0].numpy()
     blocks = [_goal_block(ctx, p[-1], u[-1], goal_jac)]
     if ctx.feature_rows:
+        pt, ut = torch.as_tensor(p), torch.as_tensor(u)
+        f = pipe_features_torch(prob.pipe, pt, ut, ctx.start, ctx.names).numpy()
+        df = None
         if jacobian:
-            f, df = feature_jacobian(prob.kin, prob.pipe, ctx.start, free, ctx.names)
-        else:
-            pt, ut = torch.as_tensor(p), torch.as_tensor(u)
-            f, df = pipe_features_torch(prob.pipe, pt, ut, ctx.start, ctx.names).numpy(), None
+            df = feature_jacobian(prob.kin, prob.pipe, ctx.start, free, ctx.names)[1]
         blocks.append(_feature_block(ctx, f, df))
     blocks.append(_collision_block(ctx, q, points, jacobian))
     rows = _stack(blocks)
@@ -310,9 +313,8 @@ def feature_cost(
     cost = prob.feature_cost
     grad = None
     if jacobian:
-        f, df = feature_jacobian(prob.kin, prob.pipe, ctx.start, free, cost.names)
+        df = feature_jacobian(prob.kin, prob.pipe, ctx.start, free, cost.names)[1]
         grad = np.einsum("lkj,k->lj", df, cost.weights).reshape(-1)
-    else:
-        pt, ut = torch.as_tensor(p), torch.as_tensor(u)
-        f = pipe_features_torch(prob.pipe, pt, ut, ctx.start, cost.names).numpy()
+    pt, ut = torch.as_tensor(p), torch.as_tensor(u)
+    f = pipe_features_torch(prob.pipe, pt, ut, ctx.start, cost.names).numpy()
     return float((f @ cost.weights).sum()), grad

@@ -11,12 +11,13 @@ import torch
 
 from cbnirl.sim.arm_scene import HOME_Q, ArmScene
 from cbnirl.sim.ik import solve_ik
+from cbnirl.sim.ik_single import tool_kinematics
 from cbnirl.sim.pipes import PIPE_FEATURES, load_pipe
 from cbnirl.sim.sqp import leg_context, plan_leg
 from cbnirl.sim.sqp_problem import FeatureCost, LegProblem, SQPConfig
 from cbnirl.sim.sqp_qp import QPSolver, build_qp, cost_gradient, merit, model_merit
 from cbnirl.sim.sqp_rows import evaluate_rows
-from cbnirl.sim.tool_features_torch import feature_values
+from cbnirl.sim.tool_features_torch import feature_values, pipe_features_torch
 
 torch.set_num_threads(1)  # also proxsuite's OpenMP threads (shared runtime)
 
@@ -55,8 +56,13 @@ def test_feature_cost_value_and_gradient(kin, straight) -> None:
     q = _trajectory(kin, problem)
     points = np.column_stack([np.arange(1, len(q)), np.zeros(len(q) - 1)])
     rows = evaluate_rows(ctx, q, points, jacobian=True)
-    f = feature_values(kin, problem.pipe, ctx.start, q[1:], PIPE_FEATURES)
+    # Values come from MuJoCo's clamp poses (exactly), which pytorch-kinematics' match to
+    # ~1e-8 m.
+    p, u = (torch.as_tensor(a) for a in tool_kinematics().poses(q[1:]))
+    f = pipe_features_torch(problem.pipe, p, u, ctx.start, PIPE_FEATURES).numpy()
     assert rows.cost == pytest.approx(float((f @ WEIGHTS).sum()), abs=1e-12)
+    f_torch = feature_values(kin, problem.pipe, ctx.start, q[1:], PIPE_FEATURES)
+    assert rows.cost == pytest.approx(float((f_torch @ WEIGHTS).sum()), abs=1e-6)
     assert evaluate_rows(ctx, q, points, jacobian=False).cost == pytest.approx(rows.cost, abs=1e-12)
     eps, n = 1e-6, 6 * (len(q) - 1)
     fd = np.zeros(n)
