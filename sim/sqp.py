@@ -23,7 +23,9 @@ enters the QP's Hessian and both merits exactly.
 
 TrajOpt's scheme (Schulman et al. 2014), with its defaults: linearise the constraints (features
 through pytorch-kinematics by autograd, :mod:`cbnirl.sim.tool_features_torch`; distances through
-MuJoCo, :mod:`cbnirl.sim.collision_distance`), solve one QP in a box trust region, accept the
+MuJoCo, :mod:`cbnirl.sim.collision_distance`; the values, at linearisations and trial steps alike,
+from MuJoCo's forward kinematics, :class:`cbnirl.sim.ik_single.ToolKinematics`, which is 6x
+faster for a trajectory and agrees to ~1e-8 m), solve one QP in a box trust region, accept the
 step if the true improvement of the l1 merit ``cost + mu * sum(violations)`` is at least 0.25 of
 the model's (then the box grows x1.5) and shrink the box x0.1 otherwise; when the model promises
 no more improvement and constraints are still violated, multiply mu by 10, at most 5 times
