@@ -420,7 +420,7 @@ def track_poses(
         Which poses were reached within tolerance.
     """
     # Without restarts each pose is solved in numpy on MuJoCo's kinematics (the same solver,
-    # ~30x faster at batch 1: cbnirl.sim.ik_single); restarts need the batched torch solver.
+    # ~7x faster at batch 1: cbnirl.sim.ik_single); restarts need the batched torch solver.
     from cbnirl.sim import ik_single  # it reads this module's settings
 
     restarts = options.pop("restarts", 0)

@@ -7,9 +7,10 @@ overhead on 6-vectors (measured: 60 steps of a 20-pose track, 0.19 s). Tracking 
 is sequential (each pose starts from the previous solution), so it cannot be batched; it was
 16 % of the TO+CBN-IRL rows' time. Here the same algorithm (the same steps, fade, patience and
 plain-DLS finish, see :mod:`cbnirl.sim.ik`) runs on numpy arrays with the clamp's Jacobian
-from ``mj_jacSite``, in about 0.1 ms a step. :func:`solve_one` returns what ``solve_ik`` does
-for one target without restarts, to about 1e-12 (the two kinematics agree to rounding:
-tested, ``tests/sim/test_ik_single.py``).
+from ``mj_jacSite``, in about 0.3 ms a step (7x faster over a 20-30 pose track).
+:func:`solve_one` returns what ``solve_ik`` does for one target without restarts: the same
+success and iterations, the answer within 1e-6 rad (MuJoCo's and pytorch-kinematics' clamp
+poses, read from the same MJCF, differ by ~1e-8 m; tested, ``tests/sim/test_ik_single.py``).
 
 Written by hand because the solver is this project's own (:mod:`cbnirl.sim.ik`); only the
 kinematics come from a library (MuJoCo).

@@ -261,9 +261,9 @@ def evaluate_rows(ctx: Context, q: np.ndarray, points: np.ndarray, jacobian: boo
     """
     prob, free = ctx.problem, q[1:]
     # Values from MuJoCo's forward kinematics: the same clamp poses as pytorch-kinematics' to
-    # ~1e-8 m (tests/sim/test_ik_single.py), ~10x faster for a trajectory (1.2 ms a call was
-    # 11 % of a TO+CBN-IRL row's time), and one model for the trial steps and the
-    # linearisations alike. The Jacobians come from pytorch-kinematics.
+    # ~1e-8 m (tests/sim/test_ik_single.py), ~6x faster for a trajectory (0.10 against 0.65 ms
+    # for 30 configurations), and one model for the trial steps and the linearisations alike.
+    # The Jacobians come from pytorch-kinematics.
     p, u = tool_kinematics(prob.kin.xml).poses(free)
     goal_jac = None
     if jacobian:
