@@ -14,6 +14,7 @@ from pathlib import Path
 
 from cbnirl.analysis.cli_arm import (
     SPLIT_MERGE_HELP,
+    SPLIT_MERGE_REPLICAS_HELP,
     ArmUsageError,
     add_arm_parser,
     cmd_arm,
@@ -116,6 +117,13 @@ def _fit_parser(sub: argparse._SubParsersAction) -> None:
         "(exact; replicas x the cost), or 'none' (default)",
     )
     fit.add_argument("--split-merge", type=int, default=0, metavar="N", help=SPLIT_MERGE_HELP)
+    fit.add_argument(
+        "--split-merge-replicas",
+        type=int,
+        default=None,
+        metavar="N",
+        help=SPLIT_MERGE_REPLICAS_HELP,
+    )
     fit.add_argument("--out", type=Path, required=True, help="run directory to create")
     fit.add_argument("--force", action="store_true", help="replace an existing run directory")
     rep = sub.add_parser("report", help="rebuild report.html of a saved run")
@@ -259,6 +267,7 @@ def _fit_config(args: argparse.Namespace):
         anneal_final_temperature=args.anneal,
         tempering=parse_tempering(args.tempering),
         split_merge=args.split_merge,
+        split_merge_replicas=args.split_merge_replicas,
     )
 
 

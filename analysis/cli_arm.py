@@ -37,6 +37,10 @@ SPLIT_MERGE_HELP = (
     "split-merge moves on the partition per sweep (exact; they move a whole subtask between "
     "partitions at once, where single-site Gibbs crawls), 0 for none"
 )
+SPLIT_MERGE_REPLICAS_HELP = (
+    "with tempering, run the split-merge moves on the N coldest replicas only (default: all; "
+    "each replica costs the moves in full, and fewer may mix worse: check the report's R-hat)"
+)
 TEMPERING_HELP = (
     "parallel tempering: likelihood powers of each chain's replicas, comma-separated, the first 1 "
     f"(exact posterior, replicas x the cost), or 'none' (arm default {ARM_TEMPERING})"
@@ -99,6 +103,13 @@ def add_arm_parser(sub: argparse._SubParsersAction) -> None:
     fit.add_argument("--tempering", default=ARM_TEMPERING, help=TEMPERING_HELP)
     fit.add_argument(
         "--split-merge", type=int, default=ARM_SPLIT_MERGE, metavar="N", help=SPLIT_MERGE_HELP
+    )
+    fit.add_argument(
+        "--split-merge-replicas",
+        type=int,
+        default=None,
+        metavar="N",
+        help=SPLIT_MERGE_REPLICAS_HELP,
     )
     fit.add_argument("--out", type=Path, required=True, help="run directory to create")
     fit.add_argument("--force", action="store_true", help="replace an existing run directory")
@@ -214,6 +225,7 @@ def arm_fit_config(
     seed: int = 0,
     tempering: str = ARM_TEMPERING,
     split_merge: int = ARM_SPLIT_MERGE,
+    split_merge_replicas: int | None = None,
 ) -> FitConfig:
     """The :class:`~cbnirl.inference.fit.FitConfig` of ``arm fit`` (the arm's defaults, tempering
     included), validated.
@@ -226,6 +238,8 @@ def arm_fit_config(
         ``"1,0.5,0.25,0.1"`` or ``"none"`` (see :func:`parse_tempering`).
     split_merge : int
         Split-merge moves per sweep (``FitConfig.split_merge``).
+    split_merge_replicas : int, optional
+        How many of the coldest replicas get them (``FitConfig.split_merge_replicas``; all).
 
     Raises
     ------
@@ -247,6 +261,7 @@ def arm_fit_config(
         seed=seed,
         tempering=parse_tempering(tempering),
         split_merge=split_merge,
+        split_merge_replicas=split_merge_replicas,
     )
     fit_cfg.validate()
     return fit_cfg
@@ -297,7 +312,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     _check_out(args.out, args.force)
     fit_cfg = arm_fit_config(
         args.method, args.eta, args.alpha, args.truncation, args.chains, args.warmup,
-        args.samples, args.seed, args.tempering, args.split_merge,
+        args.samples, args.seed, args.tempering, args.split_merge, args.split_merge_replicas,
     )  # fmt: skip
     check_n_states(args.n_states)  # before the pipe and demonstration are read
     world = load_pipe_world(args.pipe)

@@ -48,6 +48,8 @@ class FitConfig:
     tempering: tuple[float, ...] | None = None
     # Split-merge moves on the partition per sweep (exact; cbnirl.inference.split_merge).
     split_merge: int = 0
+    # With tempering, the moves run on this many of the coldest replicas (None: all of them).
+    split_merge_replicas: int | None = None
 
     def __post_init__(self) -> None:
         if self.tempering is not None:  # JSON gives a list back
@@ -79,6 +81,9 @@ class FitConfig:
             raise ModelInputError(
                 f"split_merge: expected moves per sweep >= 0, got {self.split_merge!r}"
             )
+        n = self.split_merge_replicas
+        if n is not None and not (isinstance(n, int) and n >= 1):
+            raise ModelInputError(f"split_merge_replicas: expected at least 1, got {n!r}")
         get_variant(self.method)
         if self.tempering is not None:
             try:
@@ -143,7 +148,11 @@ def fit(problem: Problem, qtables: QTables, cfg: FitConfig, progress: bool = Tru
         anneal = Anneal(cfg.warmup // 2, cfg.warmup, cfg.anneal_final_temperature)
     mcmc = MCMC(
         BlockedGibbs(
-            variant.model, anneal=anneal, betas=cfg.tempering, split_merge=cfg.split_merge
+            variant.model,
+            anneal=anneal,
+            betas=cfg.tempering,
+            split_merge=cfg.split_merge,
+            split_merge_replicas=cfg.split_merge_replicas,
         ),
         num_warmup=cfg.warmup,
         num_samples=cfg.samples,

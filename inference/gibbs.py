@@ -388,6 +388,70 @@ def init_state(latent: dict, loglik, table, cfg: GibbsConfig, rng_key: jax.Array
     )
 
 
+class HalfSweep(NamedTuple):
+    """A sweep between Block 1 and Block 2: the new z, its slot counts, and what the rest of
+    the sweep draws from (so the split-merge moves can run on some replicas only, outside
+    ``vmap``, see :func:`cbnirl.inference.tempering.tempered_step`)."""
+
+    z: jnp.ndarray  # (N,)
+    counts: jnp.ndarray  # (K,) slot counts of z
+    theta_u: jnp.ndarray  # uniforms of Block 2
+    inv_t: jnp.ndarray  # () annealing's inverse temperature
+    sm_key: jax.Array  # the split-merge moves' own stream
+    key: jax.Array  # the state's key after this sweep
+
+
+def block_z_step(
+    state: GibbsState,
+    arrays: SweepArrays,
+    cfg: GibbsConfig,
+    anneal: Anneal | None = None,
+    lik_beta: float | jnp.ndarray = 1.0,
+) -> HalfSweep:
+    """The first part of :func:`step`: Block 1."""
+    key, sub = jax.random.split(state.rng_key)
+    draws = sweep_draws(sub, cfg)
+    inv_t = _inverse_temperature(state.iteration, anneal)
+    cells = _cells(state.latent, arrays.table, cfg)
+    z, counts = _block_z(state.latent["z"], cells, arrays, cfg, draws, inv_t, lik_beta)
+    # The split-merge stream is folded from the sweep's, so without moves nothing changes.
+    inv_t = jnp.asarray(inv_t, jnp.float32)  # an array, so that a vmap can return it
+    return HalfSweep(z, counts, draws.theta, inv_t, jax.random.fold_in(sub, 1), key)
+
+
+def split_merge_step(
+    half: HalfSweep,
+    arrays: SweepArrays,
+    cfg: GibbsConfig,
+    n_moves: int,
+    lik_beta: float | jnp.ndarray = 1.0,
+) -> HalfSweep:
+    """``n_moves`` split-merge moves on the partition after Block 1."""
+    z, _ = split_merge_moves(half.z, half.sm_key, arrays, cfg, n_moves, lik_beta, half.inv_t)
+    counts = jnp.sum(z[:, None] == jnp.arange(cfg.num_slots), axis=0, dtype=jnp.int32)
+    return half._replace(z=z, counts=counts)
+
+
+def block_theta_step(
+    state: GibbsState,
+    half: HalfSweep,
+    arrays: SweepArrays,
+    cfg: GibbsConfig,
+    lik_beta: float | jnp.ndarray = 1.0,
+) -> GibbsState:
+    """The last part of :func:`step`: Block 2 and the new state's log joint."""
+    latent, rows, scores = _block_theta(half.z, arrays, cfg, half.theta_u, half.inv_t, lik_beta)
+    joint, lik = _log_joint_from_parts(latent, half.counts, rows, scores, cfg)
+    return GibbsState(
+        latent=latent,
+        log_joint=joint,
+        log_lik=lik,
+        n_occupied=jnp.sum(half.counts > 0),
+        iteration=state.iteration + 1,
+        rng_key=half.key,
+    )
+
+
 def step(
     state: GibbsState,
     arrays: SweepArrays,
@@ -403,23 +467,7 @@ def step(
     ``lik_beta < 1`` targets the tempered posterior ``prior x likelihood ** lik_beta`` (a
     replica of parallel tempering); 1 is the posterior.
     """
-    key, sub = jax.random.split(state.rng_key)
-    draws = sweep_draws(sub, cfg)
-    inv_t = _inverse_temperature(state.iteration, anneal)
-    cells = _cells(state.latent, arrays.table, cfg)
-    z, counts = _block_z(state.latent["z"], cells, arrays, cfg, draws, inv_t, lik_beta)
-    if split_merge:  # its own stream (folded from the sweep's): without it nothing changes
-        z, _ = split_merge_moves(
-            z, jax.random.fold_in(sub, 1), arrays, cfg, split_merge, lik_beta, inv_t
-        )
-        counts = jnp.sum(z[:, None] == jnp.arange(cfg.num_slots), axis=0, dtype=jnp.int32)
-    latent, rows, scores = _block_theta(z, arrays, cfg, draws.theta, inv_t, lik_beta)
-    joint, lik = _log_joint_from_parts(latent, counts, rows, scores, cfg)
-    return GibbsState(
-        latent=latent,
-        log_joint=joint,
-        log_lik=lik,
-        n_occupied=jnp.sum(counts > 0),
-        iteration=state.iteration + 1,
-        rng_key=key,
-    )
+    half = block_z_step(state, arrays, cfg, anneal, lik_beta)
+    if split_merge:
+        half = split_merge_step(half, arrays, cfg, split_merge, lik_beta)
+    return block_theta_step(state, half, arrays, cfg, lik_beta)

@@ -67,6 +67,9 @@ class BlockedGibbs(MCMCKernel):
     split_merge : int
         Split-merge moves on the partition per sweep (:mod:`cbnirl.inference.split_merge`;
         0: none). Exact; each costs about what a sweep's Block 1 does.
+    split_merge_replicas : int, optional
+        With tempering, the moves run on this many of the coldest replicas (default: all;
+        see :func:`~cbnirl.inference.tempering.tempered_step`).
 
     Notes
     -----
@@ -78,13 +81,24 @@ class BlockedGibbs(MCMCKernel):
     sample_field = "latent"
 
     def __init__(
-        self, model, anneal: Anneal | None = None, betas=None, split_merge: int = 0
+        self,
+        model,
+        anneal: Anneal | None = None,
+        betas=None,
+        split_merge: int = 0,
+        split_merge_replicas: int | None = None,
     ) -> None:
         if anneal is not None and betas is not None:
             raise ValueError("annealing (MAP search) and tempering do not combine")
         if not (isinstance(split_merge, int) and split_merge >= 0):
             raise ValueError(f"split_merge: expected moves per sweep >= 0, got {split_merge!r}")
+        n = split_merge_replicas
+        if n is not None and not (isinstance(n, int) and n >= 1):
+            raise ValueError(
+                f"split_merge_replicas: expected at least 1, got {split_merge_replicas!r}"
+            )
         self.split_merge = split_merge
+        self.split_merge_replicas = split_merge_replicas
         self.model = model
         self.anneal = anneal
         self.betas = None if betas is None else check_betas(betas)
@@ -147,7 +161,12 @@ class BlockedGibbs(MCMCKernel):
         else:
             betas = jnp.asarray(self.betas, jnp.float32)
             fn = partial(
-                tempered_step, arrays=arrays, cfg=cfg, betas=betas, split_merge=self.split_merge
+                tempered_step,
+                arrays=arrays,
+                cfg=cfg,
+                betas=betas,
+                split_merge=self.split_merge,
+                split_merge_replicas=self.split_merge_replicas,
             )
         if jnp.ndim(state.rng_key) == 2:
             return jax.vmap(fn)(state)

@@ -17,7 +17,14 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from cbnirl.inference.gibbs import GibbsConfig, GibbsState, SweepArrays, step
+from cbnirl.inference.gibbs import (
+    GibbsConfig,
+    GibbsState,
+    SweepArrays,
+    block_theta_step,
+    block_z_step,
+    split_merge_step,
+)
 
 
 class TemperedState(NamedTuple):
@@ -80,10 +87,33 @@ def tempered_step(
     cfg: GibbsConfig,
     betas: jnp.ndarray,
     split_merge: int = 0,
+    split_merge_replicas: int | None = None,
 ) -> TemperedState:
-    """One sweep of every replica at its power (with ``split_merge`` split-merge moves each,
-    :func:`~cbnirl.inference.gibbs.step`), then swaps between one parity of pairs."""
-    reps = jax.vmap(lambda s, b: step(s, arrays, cfg, None, b, split_merge))(state.replicas, betas)
+    """One sweep of every replica at its power, then swaps between one parity of pairs.
+
+    ``split_merge`` split-merge moves (:func:`~cbnirl.inference.gibbs.step`) run on the
+    ``split_merge_replicas`` coldest replicas (default: all). Each replica's sweep leaves its
+    own target invariant with or without them, so the tempered chain is exact either way.
+
+    Why fewer: under ``vmap`` the moves' sequential allocation costs every replica in full,
+    while the single-site sweep costs about what one replica's does (on the arm, 1 chain x 700
+    sweeps: the move added 5.5 s with one replica, 10.8 s with two, 15.8 s with four). Why all
+    by default: moves on the flat replicas reach the posterior through the swaps. Table 1's
+    eta 1e-3 fit on the arm (4 chains x 3000, powers 1, 0.5, 0.25, 0.1) took 158 s with the
+    moves on replica 0 only against 320 s, but its worst observation's subgoal had R-hat 1.85
+    (bulk ESS 8) against 1.011; with them on two replicas, 1.79. At eta 10 one replica was
+    enough (R-hat 1.003 either way).
+    """
+    reps = state.replicas
+    halves = jax.vmap(lambda s, b: block_z_step(s, arrays, cfg, None, b))(reps, betas)
+    n = betas.shape[0] if split_merge_replicas is None else min(split_merge_replicas, len(betas))
+    if split_merge and n > 0:
+        cold = jax.tree.map(lambda x: x[:n], halves)
+        cold = jax.vmap(lambda h, b: split_merge_step(h, arrays, cfg, split_merge, b))(
+            cold, betas[:n]
+        )
+        halves = jax.tree.map(lambda x, y: x.at[:n].set(y), halves, cold)
+    reps = jax.vmap(lambda s, h, b: block_theta_step(s, h, arrays, cfg, b))(reps, halves, betas)
     key, sub = jax.random.split(state.rng_key)
     u = jax.random.uniform(sub, (betas.shape[0] - 1,), minval=1e-12)
     perm, accept = _swap_permutation(reps.log_lik, betas, reps.iteration[0] % 2, u)

@@ -65,6 +65,7 @@ def test_report_rebuilds_the_same_numbers(run_dir: Path) -> None:
         (["--method", "nope"], "unknown variant"),
         (["--anneal", "2"], "anneal"),
         (["--split-merge", "-1"], "split_merge"),
+        (["--split-merge-replicas", "0"], "split_merge_replicas"),
     ],
 )
 def test_bad_fit_settings_exit_2(args: list[str], needle: str, tmp_path: Path, capsys) -> None:

@@ -390,14 +390,69 @@ def test_split_merge_alone_samples_the_exact_posterior(family: str) -> None:
 def test_gibbs_with_split_merge_samples_the_exact_posterior(family: str) -> None:
     data, hyper, _ = _tiny(family)
     p_part, p_obs0 = _exact_posterior(data, hyper)
-    for betas in (None, (1.0, 0.5, 0.2)):
-        mcmc = MCMC(BlockedGibbs(cbnirl_model, betas=betas, split_merge=2), num_warmup=500,
-                    num_samples=15_000, num_chains=2, chain_method="vectorized",
-                    progress_bar=False)  # fmt: skip
+    # Tempered: the moves on every replica (the default), and on the posterior's only.
+    for betas, on in ((None, None), ((1.0, 0.5, 0.2), None), ((1.0, 0.5, 0.2), 1)):
+        kernel = BlockedGibbs(cbnirl_model, betas=betas, split_merge=2, split_merge_replicas=on)
+        mcmc = MCMC(kernel, num_warmup=500, num_samples=15_000, num_chains=2,
+                    chain_method="vectorized", progress_bar=False)  # fmt: skip
         mcmc.run(jax.random.PRNGKey(13), data, hyper)
         q_part, q_obs0 = _sampled_marginals(mcmc, data)
-        assert _tv(p_part, q_part) < 0.02, betas
-        assert _tv(p_obs0, q_obs0) < 0.02, betas
+        assert _tv(p_part, q_part) < 0.02, (betas, on)
+        assert _tv(p_obs0, q_obs0) < 0.02, (betas, on)
+
+
+def test_split_merge_runs_on_the_coldest_replicas_only() -> None:
+    """A tempered sweep is each replica's own sweep (Block 1, moves, Block 2) at its power:
+    with the moves on the coldest n replicas, those are ``step(split_merge=...)`` and the rest
+    ``step(split_merge=0)``, then the swaps."""
+    from cbnirl.inference.gibbs import init_state, step
+    from cbnirl.inference.tempering import tempered_state, tempered_step
+
+    data, hyper, _ = _problem(5, "all", 9, 3, 2, 0.0, num_slots=5, alpha=3.0)
+    cfg = make_config(data, hyper)
+    loglik = loglik_table(data, hyper.alpha)
+    arrays = sweep_arrays(loglik, data.table, cfg)
+    betas = jnp.asarray([1.0, 0.5, 0.25, 0.1], jnp.float32)
+    rng = np.random.default_rng(0)
+    reps = []
+    for r in range(4):
+        latent = {
+            "z": rng.integers(0, 5, cfg.num_obs),
+            "g": rng.integers(0, 3, 5),
+            "c": rng.integers(0, 2, (5, cfg.num_switches)),
+            "m": rng.integers(0, 2, 5),
+        }
+        reps.append(init_state(latent, loglik, data.table, cfg, jax.random.PRNGKey(r)))
+    state = tempered_state(jax.tree.map(lambda *x: jnp.stack(x), *reps), jax.random.PRNGKey(9))
+    # The swaps then permute the replicas' states: undo that with the pairs they accepted.
+    one = jax.jit(step, static_argnames=("cfg", "anneal", "split_merge"))
+    tempered = jax.jit(
+        tempered_step, static_argnames=("cfg", "split_merge", "split_merge_replicas")
+    )
+    for on in (1, 2, None):  # None: all four
+        n = 4 if on is None else on
+        want = [one(rep, arrays, cfg, None, betas[r], 3 if r < n else 0)
+                for r, rep in enumerate(reps)]  # fmt: skip
+        got = tempered(state, arrays, cfg, betas, split_merge=3, split_merge_replicas=on)
+        got_z = np.asarray(got.replicas.latent["z"])
+        want_z = [np.asarray(w.latent["z"]) for w in want]
+        want_lj = np.array([float(w.log_joint) for w in want])
+        moved = np.asarray(got.swaps - state.swaps)  # pairs swapped this sweep
+        perm = np.arange(4)
+        for pair in np.flatnonzero(moved):
+            perm[[pair, pair + 1]] = perm[[pair + 1, pair]]
+        for r in range(4):
+            np.testing.assert_array_equal(got_z[r], want_z[perm[r]], err_msg=f"{on} {r}")
+        np.testing.assert_allclose(np.asarray(got.replicas.log_joint), want_lj[perm], rtol=1e-5)
+    # The moves do change the hot replicas' sweeps here, so the test tells n apart.
+    differ = [
+        not np.array_equal(
+            np.asarray(one(rep, arrays, cfg, None, betas[r], 3).latent["z"]),
+            np.asarray(one(rep, arrays, cfg, None, betas[r], 0).latent["z"]),
+        )
+        for r, rep in enumerate(reps)
+    ]
+    assert all(differ[1:]), differ
 
 
 def test_a_split_is_refused_when_no_slot_is_free() -> None:
