@@ -159,6 +159,13 @@ class CollisionDistance:
         rows = self._rows(idx, dist[idx], geoms[idx], env[idx])
         return (self._with_gradient(rows) if gradient else rows), g[idx]
 
+    def linearise(self, q: np.ndarray, rows: CollisionRows) -> CollisionRows:
+        """``rows`` (pairs that :meth:`critical` or :meth:`query` found at ``q`` without
+        gradients) with their gradients at ``q``: what ``gradient=True`` would have returned,
+        without measuring the distances again."""
+        self.set_q(q)
+        return self._with_gradient(rows)
+
     def _with_gradient(self, rows: CollisionRows) -> CollisionRows:
         geoms = np.column_stack([rows.geom1, rows.geom2])
         if len(geoms) == 0:

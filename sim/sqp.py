@@ -23,9 +23,10 @@ enters the QP's Hessian and both merits exactly.
 
 TrajOpt's scheme (Schulman et al. 2014), with its defaults: linearise the constraints (features
 through pytorch-kinematics by autograd, :mod:`cbnirl.sim.tool_features_torch`; distances through
-MuJoCo, :mod:`cbnirl.sim.collision_distance`; the values, at linearisations and trial steps alike,
-from MuJoCo's forward kinematics, :class:`cbnirl.sim.ik_single.ToolKinematics`, which is 6x
-faster for a trajectory and agrees to ~1e-8 m), solve one QP in a box trust region, accept the
+MuJoCo, :mod:`cbnirl.sim.collision_distance`; the goal through MuJoCo's clamp Jacobian; the
+values, at linearisations and trial steps alike, from MuJoCo's forward kinematics,
+:class:`cbnirl.sim.ik_single.ToolKinematics`, which is 6x faster for a trajectory and agrees to
+~1e-8 m), solve one QP in a box trust region, accept the
 step if the true improvement of the l1 merit ``cost + mu * sum(violations)`` is at least 0.25 of
 the model's (then the box grows x1.5) and shrink the box x0.1 otherwise; when the model promises
 no more improvement and constraints are still violated, multiply mu by 10, at most 5 times
@@ -42,6 +43,11 @@ that the l1 merit (weighted by mu) punishes more than the step saves (the Marato
 trust region then shrinks and grows in cycles, about 60 linearisations on the straight-pipe
 leg. A rejected step is retried once with its last waypoint corrected back onto the linearised
 goal (:func:`goal_correction`), which brings that leg to ~14 linearisations.
+
+An accepted trial step's rows are kept with the state: the next linearisation, at the same
+trajectory, takes the collision pairs they found and computes only their gradients (the same
+rows; measuring the distances again was a third of a linearisation), and the checks after the
+loop read them instead of evaluating the trajectory again.
 
 Tolerances: 1e-4 for the goal (m, and axis components) and the features; 1e-3 m for collision
 rows (a millimetre inside a 1 cm margin is still clear, and the closest pair can switch between
@@ -112,6 +118,14 @@ class _State(NamedTuple):
     mu: float
     trust: float
     iterations: int
+    rows: Rows | None = None  # the rows at (q, points), once evaluated
+
+
+def _rows_at(ctx: Context, st: _State) -> Rows:
+    """The rows of the state's trajectory: those already evaluated there, or new ones."""
+    if st.rows is not None:
+        return st.rows
+    return evaluate_rows(ctx, st.q, st.points, jacobian=False)
 
 
 def _violations(rows: Rows, q: np.ndarray) -> Violations:
@@ -159,7 +173,9 @@ def _convexify_and_step(ctx: Context, st: _State, solver: QPSolver) -> tuple[_St
     """One linearisation and its trust-region loop. Returns the new state and whether the
     model promised no further improvement (or the trust region collapsed)."""
     cfg = ctx.config
-    rows = evaluate_rows(ctx, st.q, st.points, jacobian=True)
+    # At an accepted step's trajectory the trial found the collision pairs: only their
+    # gradients are computed here (the same rows).
+    rows = evaluate_rows(ctx, st.q, st.points, jacobian=True, known=st.rows)
     old = merit(st.q, rows, st.mu)
     trust, same = st.trust, False
     while trust >= cfg.trust_min and solver.solves < cfg.max_qp_solves:
@@ -171,7 +187,7 @@ def _convexify_and_step(ctx: Context, st: _State, solver: QPSolver) -> tuple[_St
         step = z[: ctx.hessian.shape[0]]
         predicted = old - model_merit(st.q, step, rows, st.mu)
         if predicted < max(cfg.min_model_improve, cfg.min_model_improve_frac * abs(old)):
-            return st._replace(trust=trust, iterations=st.iterations + 1), True
+            return st._replace(trust=trust, iterations=st.iterations + 1, rows=rows), True
         new_q, new_rows = _trial(ctx, st, step)
         if old - merit(new_q, new_rows, st.mu) < cfg.improve_ratio * predicted:
             # Rejected: retry once with the goal residual corrected (second order), judged
@@ -182,9 +198,9 @@ def _convexify_and_step(ctx: Context, st: _State, solver: QPSolver) -> tuple[_St
             new_q, new_rows = _trial(ctx, st, step)
         if old - merit(new_q, new_rows, st.mu) >= cfg.improve_ratio * predicted:
             trust = min(trust * cfg.expand, cfg.trust_max)
-            return _State(new_q, st.points, st.mu, trust, st.iterations + 1), False
+            return _State(new_q, st.points, st.mu, trust, st.iterations + 1, new_rows), False
         trust *= cfg.shrink
-    return st._replace(trust=trust, iterations=st.iterations + 1), True
+    return st._replace(trust=trust, iterations=st.iterations + 1, rows=rows), True
 
 
 def _optimise(ctx: Context, st: _State, solver: QPSolver) -> _State:
@@ -200,7 +216,7 @@ def _optimise(ctx: Context, st: _State, solver: QPSolver) -> _State:
         while (not stalled and solver.solves < cfg.max_qp_solves
                and st.iterations - start < cfg.max_iterations):  # fmt: skip
             st, stalled = _convexify_and_step(ctx, st, solver)
-        rows = evaluate_rows(ctx, st.q, st.points, jacobian=False)
+        rows = _rows_at(ctx, st)
         if _satisfied(_violations(rows, st.q), cfg) or solver.solves >= cfg.max_qp_solves:
             return st
         if st.mu * cfg.mu_factor > mu_max:
@@ -305,7 +321,7 @@ def _optimise_dense(ctx: Context, st: _State, solver: QPSolver) -> tuple[_State,
     converged = dense_free = False
     for _ in range(cfg.dense_rounds + 1):
         st = _optimise(ctx, st, solver)
-        rows = evaluate_rows(ctx, st.q, st.points, jacobian=False)
+        rows = _rows_at(ctx, st)
         converged = _satisfied(_violations(rows, st.q), cfg)
         if not converged:
             break
@@ -313,7 +329,8 @@ def _optimise_dense(ctx: Context, st: _State, solver: QPSolver) -> tuple[_State,
         dense_free = not hit
         if dense_free or len(extra) == 0:  # clear, or nothing new to constrain
             break
-        st = st._replace(points=np.vstack([st.points, extra]), trust=max(st.trust, cfg.trust_init))
+        points = np.vstack([st.points, extra])
+        st = st._replace(points=points, trust=max(st.trust, cfg.trust_init), rows=None)
     return st, converged, dense_free
 
 
@@ -347,7 +364,7 @@ def plan_leg(problem: LegProblem, config: SQPConfig = _DEFAULT_CONFIG) -> SQPRes
     converged = dense_free = False
     if not reason:
         st, converged, dense_free = _optimise_dense(ctx, st, solver)
-    rows = evaluate_rows(ctx, st.q, st.points, jacobian=False)
+    rows = _rows_at(ctx, st)
     v = _violations(rows, st.q)
     if not reason and not converged:
         reason = _reason(v, config, solver.solves)

@@ -39,8 +39,7 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from cbnirl.sim.arm_scene import CLAMP_MOUNT
-from cbnirl.sim.collision_distance import CollisionDistance
+from cbnirl.sim.collision_distance import CollisionDistance, CollisionRows
 from cbnirl.sim.ik_single import tool_kinematics
 from cbnirl.sim.sqp_problem import FeatureConstraint, LegProblem, SQPConfig
 from cbnirl.sim.tool_features_torch import (
@@ -64,6 +63,9 @@ class Rows(NamedTuple):
     cost: float = 0.0  # the problem's feature and posture costs (0 without them)
     cost_gradient: np.ndarray | None = None  # (6 (L - 1),) their gradient, when linearised
     curvature: float = 0.0  # the posture cost's weight: its model adds w ||step of q_L||^2
+    # The pairs kept at each collision point and their ``clearance - d``, without gradients:
+    # a linearisation at the same trajectory reuses them (``evaluate_rows(known=...)``).
+    pairs: tuple[tuple[CollisionRows, np.ndarray], ...] | None = None
 
 
 class FeatureRow(NamedTuple):
@@ -184,34 +186,44 @@ def collision_configs(q: np.ndarray, points: np.ndarray) -> np.ndarray:
     return (1 - s) * q[t] + s * q[nxt]
 
 
-def _point_rows(
-    ctx: Context, q: np.ndarray, gradient: bool
-) -> tuple[np.ndarray, np.ndarray | None]:
+def _point_rows(ctx: Context, q: np.ndarray, gradient: bool, known=None):
     """The ``max_pairs`` most critical pair rows ``clearance - d`` at configuration ``q``
-    (padded with inactive rows), and their gradients ``(max_pairs, 6)`` or None."""
+    (padded with inactive rows), their gradients ``(max_pairs, 6)`` or None, and the pairs
+    (without gradients) with their ``clearance - d``. ``known``: those pairs, found at ``q``
+    before; only their gradients are computed then."""
     cfg = ctx.config
-    clearance = (ctx.problem.margin, cfg.self_margin)
-    rows, g = ctx.distance.critical(q, clearance, cfg.cutoff_buffer, cfg.max_pairs, gradient)
+    if known is None:
+        clearance = (ctx.problem.margin, cfg.self_margin)
+        rows, g = ctx.distance.critical(q, clearance, cfg.cutoff_buffer, cfg.max_pairs, gradient)
+    else:
+        rows, g = known
+        if gradient:
+            rows = ctx.distance.linearise(q, rows)
     value = np.full(cfg.max_pairs, _INACTIVE)
     value[: len(g)] = g
     grad = None
     if gradient:
         grad = np.zeros((cfg.max_pairs, 6))
         grad[: len(g)] = -rows.gradient
-    return value, grad
+    return value, grad, (rows._replace(gradient=None), g)
 
 
-def _collision_block(ctx: Context, q: np.ndarray, points: np.ndarray, gradient: bool) -> Block:
+def _collision_block(
+    ctx: Context, q: np.ndarray, points: np.ndarray, gradient: bool, known=None
+) -> tuple[Block, tuple]:
     """Collision rows of every point; one slack group per point. The kept rows include the
-    most violated pair, so a point's group violation is that of all its pairs."""
-    per = [_point_rows(ctx, x, gradient) for x in collision_configs(q, points)]
-    value = np.concatenate([v for v, _ in per])
+    most violated pair, so a point's group violation is that of all its pairs. Also returns
+    each point's pairs (see :func:`_point_rows`; ``known``: the pairs of every point)."""
+    configs = collision_configs(q, points)
+    known = [None] * len(configs) if known is None else known
+    per = [_point_rows(ctx, x, gradient, k) for x, k in zip(configs, known, strict=True)]
+    value = np.concatenate([v for v, _, _ in per])
     full = None
     if gradient:
-        grads = np.stack([g for _, g in per])
+        grads = np.stack([g for _, g, _ in per])
         full = _split_point_gradient(grads, points, len(q) - 1)
     group = np.repeat(np.arange(len(points)), ctx.config.max_pairs)
-    return Block(value, full, group, len(points), COLLISION)
+    return Block(value, full, group, len(points), COLLISION), tuple(p for _, _, p in per)
 
 
 def _split_point_gradient(grad: np.ndarray, points: np.ndarray, n_free: int) -> np.ndarray:
@@ -239,7 +251,9 @@ def _stack(blocks: list[Block]) -> Rows:
     return Rows(np.concatenate([b.value for b in blocks]), jac, group, kind)
 
 
-def evaluate_rows(ctx: Context, q: np.ndarray, points: np.ndarray, jacobian: bool) -> Rows:
+def evaluate_rows(
+    ctx: Context, q: np.ndarray, points: np.ndarray, jacobian: bool, known: Rows | None = None
+) -> Rows:
     """All constraint rows of trajectory ``q (L, 6)`` with collision points ``points (P, 2)``.
 
     Parameters
@@ -253,6 +267,10 @@ def evaluate_rows(ctx: Context, q: np.ndarray, points: np.ndarray, jacobian: boo
     jacobian : bool
         Also linearise (autograd for features, the clamp's geometric Jacobian for the goal,
         MuJoCo for distances).
+    known : Rows, optional
+        Rows of this same ``q`` and ``points`` evaluated before (a trial step's, accepted): the
+        collision pairs they kept are linearised without measuring the distances again (the
+        same rows as without ``known``; the measurement was a third of a linearisation).
 
     Returns
     -------
@@ -263,11 +281,11 @@ def evaluate_rows(ctx: Context, q: np.ndarray, points: np.ndarray, jacobian: boo
     # Values from MuJoCo's forward kinematics: the same clamp poses as pytorch-kinematics' to
     # ~1e-8 m (tests/sim/test_ik_single.py), ~6x faster for a trajectory (0.10 against 0.65 ms
     # for 30 configurations), and one model for the trial steps and the linearisations alike.
-    # The Jacobians come from pytorch-kinematics.
-    p, u = tool_kinematics(prob.kin.xml).poses(free)
-    goal_jac = None
-    if jacobian:
-        goal_jac = prob.kin.tool_jacobian(free[-1:], CLAMP_MOUNT)[0][0].numpy()
+    # So is the goal's Jacobian, of one configuration (mj_jacSite, 0.02 ms against
+    # pytorch-kinematics' 1.7 ms at batch 1); the features' come from pytorch-kinematics.
+    tool = tool_kinematics(prob.kin.xml)
+    p, u = tool.poses(free)
+    goal_jac = tool.jacobian(free[-1])[0] if jacobian else None
     blocks = [_goal_block(ctx, p[-1], u[-1], goal_jac)]
     if ctx.feature_rows:
         pt, ut = torch.as_tensor(p), torch.as_tensor(u)
@@ -276,8 +294,10 @@ def evaluate_rows(ctx: Context, q: np.ndarray, points: np.ndarray, jacobian: boo
         if jacobian:
             df = feature_jacobian(prob.kin, prob.pipe, ctx.start, free, ctx.names)[1]
         blocks.append(_feature_block(ctx, f, df))
-    blocks.append(_collision_block(ctx, q, points, jacobian))
-    rows = _stack(blocks)
+    pairs = None if known is None else known.pairs
+    collision, pairs = _collision_block(ctx, q, points, jacobian, pairs)
+    blocks.append(collision)
+    rows = _stack(blocks)._replace(pairs=pairs)
     if prob.feature_cost is not None:
         cost, grad = feature_cost(ctx, free, p, u, jacobian)
         rows = rows._replace(cost=cost, cost_gradient=grad)

@@ -148,6 +148,30 @@ def test_critical_pairs_are_the_querys_most_violated_with_its_gradients(straight
         assert np.array_equal(rows.gradient, full.gradient[order])
         values_only, again = dist.critical(q, (0.004, 0.005), 0.03, 4, gradient=False)
         assert values_only.gradient is None and np.array_equal(again, value)
+        dist.query(q0)  # the data elsewhere: linearise must move it back to q
+        assert np.array_equal(dist.linearise(q, values_only).gradient, rows.gradient)
+
+
+def test_a_linearisation_reusing_a_trials_pairs_is_the_same(kin, straight) -> None:
+    """``evaluate_rows(known=...)`` (what an accepted trial hands on) gives the rows of a fresh
+    linearisation, bit for bit, for trajectories through the pipe with a point between
+    waypoints."""
+    pipe, scene, q0, goal, axis = straight
+    problem = LegProblem(scene, kin, q0, goal, axis, STRAIGHT_CONSTRAINTS, n_waypoints=6)
+    ctx = leg_context(problem, SQPConfig())
+    q1 = solve_ik(kin, goal, axis, q0).q[0]
+    rng = np.random.default_rng(12)
+    points = np.array([[t, 0.0] for t in range(1, 6)] + [[2, 0.35]])
+    for _ in range(3):
+        q = np.linspace(q0, q1, 6) + rng.normal(scale=0.01, size=(6, 6))
+        q[0] = q0
+        trial = evaluate_rows(ctx, q, points, jacobian=False)
+        assert trial.jacobian is None and len(trial.pairs) == len(points)
+        assert sum(len(g) for _, g in trial.pairs) > 0  # pairs to reuse
+        fresh = evaluate_rows(ctx, q, points, jacobian=True)
+        reused = evaluate_rows(ctx, q, points, jacobian=True, known=trial)
+        for a, b in zip(fresh[:4], reused[:4], strict=True):
+            assert np.array_equal(a, b)
 
 
 def test_linearised_rows_equal_finite_differences(kin, straight) -> None:
