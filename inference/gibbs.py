@@ -390,8 +390,8 @@ def init_state(latent: dict, loglik, table, cfg: GibbsConfig, rng_key: jax.Array
 
 class HalfSweep(NamedTuple):
     """A sweep between Block 1 and Block 2: the new z, its slot counts, and what the rest of
-    the sweep draws from (so the split-merge moves can run on some replicas only, outside
-    ``vmap``, see :func:`cbnirl.inference.tempering.tempered_step`)."""
+    the sweep draws from (so that a tempered sweep can run the split-merge moves on some of
+    its replicas only, see :func:`cbnirl.inference.tempering.tempered_step`)."""
 
     z: jnp.ndarray  # (N,)
     counts: jnp.ndarray  # (K,) slot counts of z
