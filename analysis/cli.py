@@ -14,9 +14,9 @@ from pathlib import Path
 
 from cbnirl.analysis.cli_arm import (
     SPLIT_MERGE_HELP,
-    SPLIT_MERGE_REPLICAS_HELP,
     ArmUsageError,
     add_arm_parser,
+    add_split_merge_replicas,
     cmd_arm,
     parse_tempering,
 )
@@ -117,13 +117,7 @@ def _fit_parser(sub: argparse._SubParsersAction) -> None:
         "(exact; replicas x the cost), or 'none' (default)",
     )
     fit.add_argument("--split-merge", type=int, default=0, metavar="N", help=SPLIT_MERGE_HELP)
-    fit.add_argument(
-        "--split-merge-replicas",
-        type=int,
-        default=None,
-        metavar="N",
-        help=SPLIT_MERGE_REPLICAS_HELP,
-    )
+    add_split_merge_replicas(fit)
     fit.add_argument("--out", type=Path, required=True, help="run directory to create")
     fit.add_argument("--force", action="store_true", help="replace an existing run directory")
     rep = sub.add_parser("report", help="rebuild report.html of a saved run")

@@ -63,6 +63,17 @@ class ArmUsageError(Exception):
     """An output that exists, or an option that makes no sense (the CLI turns it into exit 2)."""
 
 
+def add_split_merge_replicas(parser: argparse.ArgumentParser) -> None:
+    """``--split-merge-replicas N`` (``FitConfig.split_merge_replicas``), for both fit commands."""
+    parser.add_argument(
+        "--split-merge-replicas",
+        type=int,
+        default=None,
+        metavar="N",
+        help=SPLIT_MERGE_REPLICAS_HELP,
+    )
+
+
 def add_arm_parser(sub: argparse._SubParsersAction) -> None:
     """Register ``arm pipe make``, ``arm show``, ``arm fit`` and ``arm plan``."""
     from cbnirl.models.variants import REGISTRY
@@ -104,13 +115,7 @@ def add_arm_parser(sub: argparse._SubParsersAction) -> None:
     fit.add_argument(
         "--split-merge", type=int, default=ARM_SPLIT_MERGE, metavar="N", help=SPLIT_MERGE_HELP
     )
-    fit.add_argument(
-        "--split-merge-replicas",
-        type=int,
-        default=None,
-        metavar="N",
-        help=SPLIT_MERGE_REPLICAS_HELP,
-    )
+    add_split_merge_replicas(fit)
     fit.add_argument("--out", type=Path, required=True, help="run directory to create")
     fit.add_argument("--force", action="store_true", help="replace an existing run directory")
     fit.add_argument("--no-progress", action="store_true", help="hide progress bars")

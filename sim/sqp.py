@@ -29,8 +29,8 @@ values, at linearisations and trial steps alike, from MuJoCo's forward kinematic
 ~1e-8 m), solve one QP in a box trust region, accept the
 step if the true improvement of the l1 merit ``cost + mu * sum(violations)`` is at least 0.25 of
 the model's (then the box grows x1.5) and shrink the box x0.1 otherwise; when the model promises
-no more improvement and constraints are still violated, multiply mu by 10, at most 5 times
-over the leg.
+no more improvement and constraints are still violated, multiply mu by 10, at most 3 times
+over the leg (TrajOpt: 5; ``SQPConfig.mu_increases``).
 
 The constraints are linearised as rows ``g(x) <= 0`` in :mod:`cbnirl.sim.sqp_rows`; they enter
 the QP as l1 penalties on slacks shared within groups of rows, :mod:`cbnirl.sim.sqp_qp` (which

@@ -186,7 +186,12 @@ def collision_configs(q: np.ndarray, points: np.ndarray) -> np.ndarray:
     return (1 - s) * q[t] + s * q[nxt]
 
 
-def _point_rows(ctx: Context, q: np.ndarray, gradient: bool, known=None):
+def _point_rows(
+    ctx: Context,
+    q: np.ndarray,
+    gradient: bool,
+    known: tuple[CollisionRows, np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray | None, tuple[CollisionRows, np.ndarray]]:
     """The ``max_pairs`` most critical pair rows ``clearance - d`` at configuration ``q``
     (padded with inactive rows), their gradients ``(max_pairs, 6)`` or None, and the pairs
     (without gradients) with their ``clearance - d``. ``known``: those pairs, found at ``q``
@@ -209,7 +214,7 @@ def _point_rows(ctx: Context, q: np.ndarray, gradient: bool, known=None):
 
 
 def _collision_block(
-    ctx: Context, q: np.ndarray, points: np.ndarray, gradient: bool, known=None
+    ctx: Context, q: np.ndarray, points: np.ndarray, gradient: bool, known: tuple | None = None
 ) -> tuple[Block, tuple]:
     """Collision rows of every point; one slack group per point. The kept rows include the
     most violated pair, so a point's group violation is that of all its pairs. Also returns
