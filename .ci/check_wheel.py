@@ -15,8 +15,8 @@ import zipfile
 REQUIRED = ("cbnirl/sim/assets/worlds/semicircle.json",)
 LAYERS = ("models", "inference", "sim", "analysis")
 PROBE = """
-import sys, cbnirl.sim, cbnirl.analysis.cli
-from cbnirl.sim.builtins import semicircle
+import sys, cbnirl.sim, cbnirl.analysis.cli.main
+from cbnirl.sim.plane.builtins import semicircle
 assert cbnirl.sim.__file__.startswith(sys.argv[1]), cbnirl.sim.__file__
 assert not any(m in sys.modules for m in ("models", "inference", "sim", "analysis"))
 print("wheel imports from", sys.argv[1], "and loads", semicircle().name)

@@ -15,7 +15,7 @@ import arviz_stats as azs
 import numpy as np
 import xarray as xr
 
-from cbnirl.inference.fit import FitResult
+from cbnirl.inference.sampler.fit import FitResult
 
 DIAGNOSED = ("n_subgoals", "n_partitions", "log_joint", "obs_subgoal")
 DIMS = {

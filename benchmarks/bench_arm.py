@@ -37,12 +37,12 @@ from typing import Any
 
 import numpy as np
 
-from cbnirl.analysis.cli_arm import ARM_METHOD, ARM_TEMPERING, parse_tempering
-from cbnirl.analysis.io import atomic_write_json
-from cbnirl.analysis.provenance import provenance
-from cbnirl.sim.pipe_world import PipeWorld, load_pipe_world
-from cbnirl.sim.pipes import BUILTIN_PIPES
-from cbnirl.sim.tool_space import split
+from cbnirl.analysis.cli.arm import ARM_METHOD, ARM_TEMPERING, parse_tempering
+from cbnirl.analysis.store.io import atomic_write_json
+from cbnirl.analysis.store.provenance import provenance
+from cbnirl.sim.pipe.tube import BUILTIN_PIPES
+from cbnirl.sim.pipe.world import PipeWorld, load_pipe_world
+from cbnirl.sim.tool.space import split
 
 OUT = Path("benchmarks/results/bench_arm.json")
 QUICK_OUT = Path("benchmarks/results/bench_arm_quick.json")
@@ -73,7 +73,7 @@ def _timed(fn: Callable[[], Any], repeats: int) -> tuple[list[float], Any]:
 
 def _near_pipe_poses(world: PipeWorld, n: int, seed: int) -> np.ndarray:
     """``n`` poses ``(n, 6)`` from the tool roadmap's sampling mixture about ``world``."""
-    from cbnirl.sim.tool_roadmap import ToolRoadmapConfig, draw_samples
+    from cbnirl.sim.tool.roadmap import ToolRoadmapConfig, draw_samples
 
     rng = np.random.default_rng(seed)
     return draw_samples(world, ToolRoadmapConfig(seed=seed), rng, n)
@@ -81,7 +81,7 @@ def _near_pipe_poses(world: PipeWorld, n: int, seed: int) -> np.ndarray:
 
 def bench_collision(pipes: tuple[str, ...], n: int, repeats: int, seed: int) -> list[dict]:
     """(a) ``ClampPipeScene.in_collision`` checks per second on each pipe."""
-    from cbnirl.sim.clamp import ClampPipeScene
+    from cbnirl.sim.pipe.clamp import ClampPipeScene
 
     rows = []
     for name in pipes:
@@ -106,7 +106,7 @@ def bench_collision(pipes: tuple[str, ...], n: int, repeats: int, seed: int) -> 
 
 def bench_roadmap(pipes: tuple[str, ...], n_states: int, repeats: int, seed: int) -> list[dict]:
     """(b) 5D tool-roadmap build time on each pipe, and its share of collision checks."""
-    from cbnirl.sim.tool_roadmap import ToolRoadmapConfig, build_tool_roadmap
+    from cbnirl.sim.tool.roadmap import ToolRoadmapConfig, build_tool_roadmap
 
     rows = []
     for name in pipes:
@@ -151,7 +151,7 @@ def _mujoco_reference(q: np.ndarray) -> tuple[dict, np.ndarray, np.ndarray]:
     """Flange poses and Jacobians of ``q`` with MuJoCo, one configuration at a time, timed."""
     import mujoco
 
-    from cbnirl.sim.ur5e import ur5e_mjcf
+    from cbnirl.sim.arm.ur5e import ur5e_mjcf
 
     model = mujoco.MjModel.from_xml_string(ur5e_mjcf())
     data = mujoco.MjData(model)
@@ -179,8 +179,8 @@ def bench_kinematics(n: int, repeats: int, seed: int) -> dict:
     """(c) batched FK and Jacobians (pytorch-kinematics) against MuJoCo on the same q."""
     import torch
 
-    from cbnirl.sim.kinematics import ArmKinematics
-    from cbnirl.sim.ur5e import UR5E_LIMITS
+    from cbnirl.sim.arm.kinematics import ArmKinematics
+    from cbnirl.sim.arm.ur5e import UR5E_LIMITS
 
     torch.set_num_threads(1)
     kin = ArmKinematics()
@@ -206,7 +206,7 @@ def bench_kinematics(n: int, repeats: int, seed: int) -> dict:
 
 def _workspace_poses(n: int) -> np.ndarray:
     """``n`` clamp poses ``(n, 6)`` evenly picked from the built-in pipes' expert demos."""
-    from cbnirl.sim.pipe_demo import expert_tool_demo
+    from cbnirl.sim.pipe.demo import expert_tool_demo
 
     demos = np.vstack([expert_tool_demo(load_pipe_world(name)) for name in BUILTIN_PIPES])
     return demos[np.linspace(0, len(demos) - 1, n).round().astype(int)]
@@ -214,9 +214,9 @@ def _workspace_poses(n: int) -> np.ndarray:
 
 def bench_ik(n: int, repeats: int) -> dict:
     """(d) batched IK of ``n`` workspace poses from the home configuration, per pose."""
-    from cbnirl.sim.arm_scene import HOME_Q
-    from cbnirl.sim.ik import solve_ik, tool_forward
-    from cbnirl.sim.kinematics import ArmKinematics
+    from cbnirl.sim.arm.ik import solve_ik, tool_forward
+    from cbnirl.sim.arm.kinematics import ArmKinematics
+    from cbnirl.sim.arm.scene import HOME_Q
 
     kin = ArmKinematics()
     p, u = split(_workspace_poses(n))
@@ -242,9 +242,9 @@ def bench_fit(args: argparse.Namespace) -> dict:
     """(e) the whole 5D fit on the straight pipe, split into its parts (``Run.seconds``)."""
     import dataclasses
 
-    from cbnirl.analysis.fitjob import fit_world
-    from cbnirl.inference.arm_problem import arm_problem_config
-    from cbnirl.inference.fit import FitConfig
+    from cbnirl.analysis.jobs.fit import fit_world
+    from cbnirl.inference.sampler.fit import FitConfig
+    from cbnirl.inference.tool_problem import arm_problem_config
 
     problem = arm_problem_config()
     if args.fit_n_states is not None:

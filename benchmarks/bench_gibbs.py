@@ -42,21 +42,21 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from reference_gibbs import ReferenceBlockedGibbs  # noqa: E402
 
-from cbnirl.analysis.io import atomic_write_json  # noqa: E402
-from cbnirl.analysis.provenance import provenance  # noqa: E402
-from cbnirl.inference import fit as fit_module  # noqa: E402
-from cbnirl.inference.fit import FitConfig, fit, model_inputs  # noqa: E402
-from cbnirl.inference.kernel import BlockedGibbs  # noqa: E402
+from cbnirl.analysis.store.io import atomic_write_json  # noqa: E402
+from cbnirl.analysis.store.provenance import provenance  # noqa: E402
 from cbnirl.inference.problem import ProblemConfig, prepare  # noqa: E402
+from cbnirl.inference.sampler import fit as fit_module  # noqa: E402
+from cbnirl.inference.sampler.fit import FitConfig, fit, model_inputs  # noqa: E402
+from cbnirl.inference.sampler.kernel import BlockedGibbs  # noqa: E402
 from cbnirl.models.model import cbnirl_model  # noqa: E402
 from cbnirl.models.qtables import precompute_qtables  # noqa: E402
-from cbnirl.sim.builtins import semicircle  # noqa: E402
-from cbnirl.sim.roadmap import RoadmapConfig  # noqa: E402
+from cbnirl.sim.plane.builtins import semicircle  # noqa: E402
+from cbnirl.sim.plane.roadmap import RoadmapConfig  # noqa: E402
 
 KERNELS = {
     "cbnirl": BlockedGibbs,
     "reference": ReferenceBlockedGibbs,
-    # one split-merge move per sweep (cbnirl.inference.split_merge): what it adds to a sweep
+    # one split-merge move per sweep (cbnirl.inference.sampler.split_merge): what it adds to a sweep
     "cbnirl+sm": partial(BlockedGibbs, split_merge=1),
 }
 SETTINGS = ((1, "vectorized"), (4, "vectorized"), (4, "sequential"))
@@ -183,8 +183,8 @@ def _report_seconds(prep, qt, res) -> float:
     """Writing the run directory with its report (what ``cbnirl fit`` does after sampling)."""
     import tempfile
 
-    from cbnirl.analysis.report import write_report
-    from cbnirl.analysis.run import Run, save_run
+    from cbnirl.analysis.report.html import write_report
+    from cbnirl.analysis.store.run import Run, save_run
 
     run = Run(
         prep.world,

@@ -21,16 +21,16 @@ from pathlib import Path
 
 import numpy as np
 
-from cbnirl.analysis.experiments import random_passages
-from cbnirl.analysis.io import atomic_write_json
+from cbnirl.analysis.experiments.plane import random_passages
 from cbnirl.analysis.metrics import dtw
-from cbnirl.analysis.provenance import provenance
-from cbnirl.inference.predict import PredictConfig, rollout
-from cbnirl.inference.task import LearnedPartition, LearnedTask
-from cbnirl.sim.builtins import sinusoid
-from cbnirl.sim.demos import reference_path
-from cbnirl.sim.features import feature_names, features
-from cbnirl.sim.roadmap import RoadmapConfig, build_roadmap
+from cbnirl.analysis.store.io import atomic_write_json
+from cbnirl.analysis.store.provenance import provenance
+from cbnirl.inference.replay.predict import PredictConfig, rollout
+from cbnirl.inference.replay.task import LearnedPartition, LearnedTask
+from cbnirl.sim.plane.builtins import sinusoid
+from cbnirl.sim.plane.demos import reference_path
+from cbnirl.sim.plane.features import feature_names, features
+from cbnirl.sim.plane.roadmap import RoadmapConfig, build_roadmap
 
 
 def _task(world, p_success: float) -> LearnedTask:

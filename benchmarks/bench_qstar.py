@@ -24,13 +24,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from numpy_vi import numpy_value_iteration  # noqa: E402
 
-from cbnirl.analysis.io import atomic_write_json  # noqa: E402
-from cbnirl.analysis.provenance import provenance  # noqa: E402
+from cbnirl.analysis.store.io import atomic_write_json  # noqa: E402
+from cbnirl.analysis.store.provenance import provenance  # noqa: E402
 from cbnirl.inference.problem import ProblemConfig, prepare  # noqa: E402
 from cbnirl.models.mdp import constraint_masks  # noqa: E402
 from cbnirl.models.qtables import precompute_qtables  # noqa: E402
-from cbnirl.sim.builtins import semicircle  # noqa: E402
-from cbnirl.sim.roadmap import RoadmapConfig  # noqa: E402
+from cbnirl.sim.plane.builtins import semicircle  # noqa: E402
+from cbnirl.sim.plane.roadmap import RoadmapConfig  # noqa: E402
 
 
 def _time_precompute(problem, solver: str, repeats: int) -> dict:

@@ -2,7 +2,7 @@
 
 Every Table 1 row that replays or searches a roadmap (TO+CBN-IRL and TO+BN-IRL at two etas,
 Dijkstra: 5 rows) builds initial pose ``k``'s roadmap from the same world and settings, seeded
-``pose_seed + k``; with the sweep's roadmap folder (:mod:`cbnirl.analysis.roadmap_cache`) one
+``pose_seed + k``; with the sweep's roadmap folder (:mod:`cbnirl.analysis.store.roadmap_cache`) one
 row builds it and four read it. For ``--poses`` initial poses of each pipe (Table 1's sample:
 100 poses, seed 0, the first ones of it), this times the build (``build_tool_roadmap``, as the
 plans call it), the write and the read, checks that the roadmap read back is the one built, and
@@ -22,12 +22,12 @@ from typing import Any
 
 import numpy as np
 
-from cbnirl.analysis.arm_plan_job import initial_poses, pose_world
-from cbnirl.analysis.io import atomic_write_json
-from cbnirl.analysis.provenance import provenance
-from cbnirl.analysis.roadmap_cache import load_roadmap, save_roadmap
-from cbnirl.sim.pipes import BUILTIN_PIPES
-from cbnirl.sim.tool_roadmap import ToolRoadmapConfig, build_tool_roadmap
+from cbnirl.analysis.jobs.arm_plan import initial_poses, pose_world
+from cbnirl.analysis.store.io import atomic_write_json
+from cbnirl.analysis.store.provenance import provenance
+from cbnirl.analysis.store.roadmap_cache import load_roadmap, save_roadmap
+from cbnirl.sim.pipe.tube import BUILTIN_PIPES
+from cbnirl.sim.tool.roadmap import ToolRoadmapConfig, build_tool_roadmap
 
 OUT = Path("benchmarks/results/bench_roadmap_cache.json")
 QUICK_OUT = Path("benchmarks/results/bench_roadmap_cache_quick.json")

@@ -25,14 +25,14 @@ from typing import Any
 import numpy as np
 import torch
 
-from cbnirl.analysis.io import atomic_write_json
-from cbnirl.analysis.provenance import provenance
-from cbnirl.sim.arm_scene import HOME_Q, ArmScene
-from cbnirl.sim.ik import solve_ik
-from cbnirl.sim.kinematics import ArmKinematics
-from cbnirl.sim.pipes import load_pipe
-from cbnirl.sim.proxqp import is_plain_build
-from cbnirl.sim.sqp import LegProblem, SQPConfig, plan_leg
+from cbnirl.analysis.store.io import atomic_write_json
+from cbnirl.analysis.store.provenance import provenance
+from cbnirl.sim.arm.ik import solve_ik
+from cbnirl.sim.arm.kinematics import ArmKinematics
+from cbnirl.sim.arm.scene import HOME_Q, ArmScene
+from cbnirl.sim.pipe.tube import load_pipe
+from cbnirl.sim.sqp.proxqp import is_plain_build
+from cbnirl.sim.sqp.solver import LegProblem, SQPConfig, plan_leg
 
 OUT = Path("benchmarks/results/bench_sqp.json")
 QUICK_OUT = Path("benchmarks/results/bench_sqp_quick.json")

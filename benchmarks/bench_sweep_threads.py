@@ -1,5 +1,5 @@
 """Threads of the local sweep's workers: the same plan tasks on a pool of all CPUs, each worker
-with its share of the threads (the default, :func:`cbnirl.analysis.executors.limit_threads`)
+with its share of the threads (the default, :func:`cbnirl.analysis.jobs.executors.limit_threads`)
 and with the libraries' own defaults (a thread per core in every worker: the reference).
 
 The tasks are TO+Human plans (``plan_initial_poses``, no fit needed) of ``--poses`` initial
@@ -22,10 +22,10 @@ from typing import Any
 
 import numpy as np
 
-from cbnirl.analysis.arm_plan_job import TASK_FN
-from cbnirl.analysis.executors import run_local, worker_threads
-from cbnirl.analysis.io import atomic_write_json
-from cbnirl.analysis.provenance import provenance
+from cbnirl.analysis.jobs.arm_plan import TASK_FN
+from cbnirl.analysis.jobs.executors import run_local, worker_threads
+from cbnirl.analysis.store.io import atomic_write_json
+from cbnirl.analysis.store.provenance import provenance
 
 OUT = Path("benchmarks/results/bench_sweep_threads.json")
 

@@ -21,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from cbnirl.analysis.io import atomic_write_json
-from cbnirl.analysis.provenance import provenance
+from cbnirl.analysis.store.io import atomic_write_json
+from cbnirl.analysis.store.provenance import provenance
 
 PLANS = Path("runs/table1/plans")
 OUT = Path("benchmarks/results/table1_cost.json")

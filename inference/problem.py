@@ -19,12 +19,12 @@ from cbnirl.models.constraints import feature_grid, select_candidate_features
 from cbnirl.models.errors import ModelInputError
 from cbnirl.models.mdp import constraint_mask
 from cbnirl.models.problem import Problem, validate_problem
-from cbnirl.sim.demos import expert_demo
-from cbnirl.sim.features import features
 from cbnirl.sim.geometry import arc_length, resample_path
-from cbnirl.sim.projection import Demonstration, project_demo
-from cbnirl.sim.roadmap import Roadmap, RoadmapConfig, build_roadmap, resolve_config
-from cbnirl.sim.worlds import World
+from cbnirl.sim.plane.demos import expert_demo
+from cbnirl.sim.plane.features import features
+from cbnirl.sim.plane.projection import Demonstration, project_demo
+from cbnirl.sim.plane.roadmap import Roadmap, RoadmapConfig, build_roadmap, resolve_config
+from cbnirl.sim.plane.worlds import World
 
 
 @dataclass(frozen=True)

@@ -11,10 +11,9 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from cbnirl.analysis.experiments import file_digest
-from cbnirl.analysis.fig4 import fig3_figure
-from cbnirl.analysis.io import atomic_savefig, atomic_write_json
-from cbnirl.analysis.scripts import (
+from cbnirl.analysis.experiments.fig4 import fig3_figure
+from cbnirl.analysis.experiments.plane import file_digest
+from cbnirl.analysis.experiments.scripts import (
     FitSettings,
     fail_on,
     fit_kwargs,
@@ -22,11 +21,12 @@ from cbnirl.analysis.scripts import (
     planned_results,
     write_summary,
 )
-from cbnirl.analysis.sweep import Task, run_sweep
-from cbnirl.sim.builtins import semicircle, sinusoid
-from cbnirl.sim.demos import reference_path
+from cbnirl.analysis.jobs.sweep import Task, run_sweep
+from cbnirl.analysis.store.io import atomic_savefig, atomic_write_json
+from cbnirl.sim.plane.builtins import semicircle, sinusoid
+from cbnirl.sim.plane.demos import reference_path
 
-EXP = "cbnirl.analysis.experiments:"
+EXP = "cbnirl.analysis.experiments.plane:"
 
 
 @dataclass(frozen=True)

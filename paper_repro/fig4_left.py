@@ -14,8 +14,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from cbnirl.analysis.fig4 import fig4_left_figure, fig4_left_rows
-from cbnirl.analysis.scripts import (
+from cbnirl.analysis.experiments.fig4 import fig4_left_figure, fig4_left_rows
+from cbnirl.analysis.experiments.scripts import (
     FitSettings,
     fit_kwargs,
     parse_args,
@@ -23,9 +23,9 @@ from cbnirl.analysis.scripts import (
     print_rows,
     publish,
 )
-from cbnirl.analysis.sweep import Task, run_sweep
+from cbnirl.analysis.jobs.sweep import Task, run_sweep
 
-TRIAL = "cbnirl.analysis.experiments:semicircle_trial"
+TRIAL = "cbnirl.analysis.experiments.plane:semicircle_trial"
 COLUMNS = ("method", "eta", "trials", "subgoals_mean", "dtw_total_mean", "dtw_total_std",
            "floor_dtw_mean", "ratio_to_floor_mean", "dtw_resampled_mean",
            "reached_goal")  # fmt: skip

@@ -17,10 +17,9 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from cbnirl.analysis.experiments import file_digest, random_passages
-from cbnirl.analysis.fig4 import fig4_right_figure, fig4_right_rows
-from cbnirl.analysis.io import atomic_write_json
-from cbnirl.analysis.scripts import (
+from cbnirl.analysis.experiments.fig4 import fig4_right_figure, fig4_right_rows
+from cbnirl.analysis.experiments.plane import file_digest, random_passages
+from cbnirl.analysis.experiments.scripts import (
     FitSettings,
     fail_on,
     fit_kwargs,
@@ -29,10 +28,11 @@ from cbnirl.analysis.scripts import (
     print_rows,
     publish,
 )
-from cbnirl.analysis.sweep import Task, run_sweep
+from cbnirl.analysis.jobs.sweep import Task, run_sweep
+from cbnirl.analysis.store.io import atomic_write_json
 
-FIT = "cbnirl.analysis.experiments:passage_fit"
-TEST = "cbnirl.analysis.experiments:passage_test"
+FIT = "cbnirl.analysis.experiments.plane:passage_fit"
+TEST = "cbnirl.analysis.experiments.plane:passage_test"
 COLUMNS = ("method", "eta", "subgoals", "passages", "dtw_total_mean", "dtw_total_std",
            "dtw_total_median", "dtw_resampled_mean", "reached_goal", "collisions")  # fmt: skip
 

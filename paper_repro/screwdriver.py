@@ -21,9 +21,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from cbnirl.analysis.experiments import file_digest
-from cbnirl.analysis.io import atomic_write_json
-from cbnirl.analysis.scripts import (
+from cbnirl.analysis.experiments.plane import file_digest
+from cbnirl.analysis.experiments.scripts import (
     FitSettings,
     fail_on,
     fit_kwargs,
@@ -31,9 +30,10 @@ from cbnirl.analysis.scripts import (
     planned_results,
     publish,
 )
-from cbnirl.analysis.sweep import SweepReport, Task, run_sweep
+from cbnirl.analysis.jobs.sweep import SweepReport, Task, run_sweep
+from cbnirl.analysis.store.io import atomic_write_json
 
-EXP = "cbnirl.analysis.peg_experiment:"
+EXP = "cbnirl.analysis.experiments.screwdriver:"
 
 
 @dataclass(frozen=True)
@@ -42,7 +42,7 @@ class Args(FitSettings):
     eta: float = 0.001
     alpha: float = 100.0
     tempering: tuple[float, ...] = (1.0, 0.5, 0.25, 0.1)
-    leg_rule: str = "own+entry"  # see cbnirl.analysis.peg_experiment.LEG_RULE
+    leg_rule: str = "own+entry"  # see cbnirl.analysis.experiments.screwdriver.LEG_RULE
     methods: tuple[str, ...] = ("cbnirl-subsets", "bnirl")
     train_board: str = "train"
     test_boards: tuple[str, ...] = ("test", "train")  # the first is drawn; train: the same board
@@ -66,9 +66,9 @@ def _train(args: Args, executor: dict, progress: bool) -> tuple[dict[str, Any], 
 
 
 def _test_tasks(args: Args, board: str, tasks_file: Path) -> list[Task]:
-    from cbnirl.sim.peg_poses import sample_peg_poses
-    from cbnirl.sim.peg_world import peg_world
-    from cbnirl.sim.pegboard import load_pegboard
+    from cbnirl.sim.peg.board import load_pegboard
+    from cbnirl.sim.peg.poses import sample_peg_poses
+    from cbnirl.sim.peg.world import peg_world
 
     poses = sample_peg_poses(peg_world(load_pegboard(board)), args.n_poses, args.seed)
     common = {"board": board, "tasks_file": str(tasks_file), "seed": args.seed,
@@ -101,9 +101,9 @@ def _fit_summary(fit: dict[str, Any]) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> int:
     args, executor, progress = parse_args(Args, argv, __doc__)
-    from cbnirl.analysis.peg_experiment import COAXIAL_ANGLE, summarise
-    from cbnirl.analysis.peg_plots import screwdriver_figure
-    from cbnirl.sim.pegboard import load_pegboard
+    from cbnirl.analysis.experiments.screwdriver import COAXIAL_ANGLE, summarise
+    from cbnirl.analysis.experiments.screwdriver_figure import screwdriver_figure
+    from cbnirl.sim.peg.board import load_pegboard
 
     fits, report = _train(args, executor, progress)
     tasks_file = args.out / "tasks.json"

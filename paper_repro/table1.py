@@ -26,10 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cbnirl.analysis.arm_plan_job import TASK_FN, file_sha256
-from cbnirl.analysis.cli_arm import ARM_ALPHA, ARM_SPLIT_MERGE, ARM_TEMPERING
-from cbnirl.analysis.io import atomic_savefig, atomic_write_json, atomic_write_text
-from cbnirl.analysis.scripts import (
+from cbnirl.analysis.cli.arm import ARM_ALPHA, ARM_SPLIT_MERGE, ARM_TEMPERING
+from cbnirl.analysis.experiments.scripts import (
     FitSettings,
     fail_on,
     fit_kwargs,
@@ -38,8 +36,7 @@ from cbnirl.analysis.scripts import (
     print_rows,
     publish,
 )
-from cbnirl.analysis.sweep import SweepReport, Task, run_sweep
-from cbnirl.analysis.table1 import (
+from cbnirl.analysis.experiments.table1 import (
     MODELS,
     PIPES,
     ROWS,
@@ -51,8 +48,11 @@ from cbnirl.analysis.table1 import (
     table1_figure,
     table_rows,
 )
+from cbnirl.analysis.jobs.arm_plan import TASK_FN, file_sha256
+from cbnirl.analysis.jobs.sweep import SweepReport, Task, run_sweep
+from cbnirl.analysis.store.io import atomic_savefig, atomic_write_json, atomic_write_text
 
-T1 = "cbnirl.analysis.table1:"
+T1 = "cbnirl.analysis.experiments.table1:"
 FILMSTRIP_PIPE = "multibend"
 
 
@@ -80,7 +80,7 @@ class Args(FitSettings):
 def check(args: Args) -> None:
     """Exit 2 with a message for settings that cannot run (before anything is computed)."""
     from cbnirl.sim.errors import InputError
-    from cbnirl.sim.pipe_world import load_pipe_world
+    from cbnirl.sim.pipe.world import load_pipe_world
 
     problems = [f"--methods {m!r}: expected some of {', '.join(ROWS)}" for m in args.methods
                 if m not in ROWS]  # fmt: skip
@@ -179,7 +179,7 @@ def plan_tasks(
 def write_filmstrip(args: Args, fits: dict, cells: dict) -> str | None:
     """One TO+CBN-IRL pass of the multibend pipe (the first eta's fit, the first pose that
     succeeded in the sweep), re-planned here with its path and rendered in frames."""
-    from cbnirl.analysis.arm_plan_job import plan_initial_poses
+    from cbnirl.analysis.jobs.arm_plan import plan_initial_poses
 
     row = fit_key("cbnirl", args.etas[0])
     if not args.filmstrip or row not in fits:

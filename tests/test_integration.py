@@ -7,8 +7,8 @@ import pytest
 
 from cbnirl.inference.problem import ProblemConfig, prepare
 from cbnirl.models.qtables import precompute_qtables
-from cbnirl.sim.builtins import semicircle
-from cbnirl.sim.roadmap import RoadmapConfig
+from cbnirl.sim.plane.builtins import semicircle
+from cbnirl.sim.plane.roadmap import RoadmapConfig
 
 
 @pytest.mark.slow

@@ -24,7 +24,11 @@ def _modules() -> list[str]:
 
 def test_every_module_is_found() -> None:
     mods = _modules()
-    for expected in ("cbnirl.sim.worlds", "cbnirl.models.qtables", "cbnirl.analysis.cli"):
+    for expected in (
+        "cbnirl.sim.plane.worlds",
+        "cbnirl.models.qtables",
+        "cbnirl.analysis.cli.main",
+    ):
         assert expected in mods
 
 

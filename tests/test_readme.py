@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cbnirl.sim.worlds import world_from_dict
+from cbnirl.sim.plane.worlds import world_from_dict
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 

@@ -6,15 +6,15 @@ from __future__ import annotations
 
 import pytest
 
-from cbnirl.analysis.arm_predict import pipe_predict_config, predict_pipe_run
-from cbnirl.analysis.cli_arm import ARM_TEMPERING, parse_tempering
+from cbnirl.analysis.cli.arm import ARM_TEMPERING, parse_tempering
 from cbnirl.analysis.diagnostics import diagnose
-from cbnirl.analysis.fitjob import fit_world
-from cbnirl.analysis.run import mode_dict, run_tree
-from cbnirl.inference.arm_problem import arm_problem_config
-from cbnirl.inference.fit import FitConfig
-from cbnirl.sim.pipe_world import load_pipe_world
-from cbnirl.sim.pipes import BUILTIN_PIPES
+from cbnirl.analysis.jobs.arm_predict import pipe_predict_config, predict_pipe_run
+from cbnirl.analysis.jobs.fit import fit_world
+from cbnirl.analysis.store.run import mode_dict, run_tree
+from cbnirl.inference.sampler.fit import FitConfig
+from cbnirl.inference.tool_problem import arm_problem_config
+from cbnirl.sim.pipe.tube import BUILTIN_PIPES
+from cbnirl.sim.pipe.world import load_pipe_world
 
 COAXIAL = {"centre_alignment", "relative_orientation"}
 

@@ -11,8 +11,8 @@ from cbnirl.inference.problem import BAND_GAP, Prepared, ProblemConfig, make_pro
 from cbnirl.models.errors import ModelInputError
 from cbnirl.models.mdp import constraint_mask
 from cbnirl.models.problem import Problem, validate_problem
-from cbnirl.sim.builtins import semicircle, sinusoid
-from cbnirl.sim.roadmap import RoadmapConfig
+from cbnirl.sim.plane.builtins import semicircle, sinusoid
+from cbnirl.sim.plane.roadmap import RoadmapConfig
 
 WORLDS = {
     "semicircle": (semicircle, 2500, ("wall0_min_dist", "wall0_dist_centre")),

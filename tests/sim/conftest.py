@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from cbnirl.sim.kinematics import ArmKinematics
+from cbnirl.sim.arm.kinematics import ArmKinematics
 
 
 @pytest.fixture(scope="session")

@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cbnirl.sim.builtins import load_world, sinusoid
-from cbnirl.sim.demos import load_demo
 from cbnirl.sim.errors import DemoError, InputError, RoadmapError, WorldError
-from cbnirl.sim.roadmap import RoadmapConfig, build_roadmap
-from cbnirl.sim.worlds import read_world_file, world_from_dict
+from cbnirl.sim.plane.builtins import load_world, sinusoid
+from cbnirl.sim.plane.demos import load_demo
+from cbnirl.sim.plane.roadmap import RoadmapConfig, build_roadmap
+from cbnirl.sim.plane.worlds import read_world_file, world_from_dict
 
 NAN, INF = float("nan"), float("inf")
 

@@ -1,0 +1,1 @@
+"""cbnirl.analysis.report.html."""

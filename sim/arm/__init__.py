@@ -1,0 +1,1 @@
+"""cbnirl.sim.arm."""
