@@ -9,3 +9,8 @@ class RunError(ValueError):
 
 class SweepError(ValueError):
     """A sweep that cannot run as asked: bad tasks, executor options or existing results."""
+
+
+class UsageError(ValueError):
+    """A command or job asked for something it cannot do: a bad option value, a missing optional
+    dependency, an output that exists. The CLI prints the message and exits with code 2."""
