@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed-stamp
 # CI runs the slow tests too, at this fraction of their full size.
 SLOW_SCALE ?= 0.25
 
-.PHONY: venv demo test test-full bench lint format wheel check-wheel lock clean repro-2d
+.PHONY: venv demo test test-full bench lint format wheel check-wheel lock check-ranges clean repro-2d
 
 $(STAMP): requirements.lock pyproject.toml setup.py
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -66,6 +66,25 @@ lock:
 	  | grep -v -E '^(pip|cbnirl)[= ]' ) > requirements.lock.new
 	mv requirements.lock.new requirements.lock
 	rm -rf .venv-lock
+
+# Install from pyproject's ranges instead of the lock (what `pip install cbnirl` resolves to today),
+# in a fresh venv, and run the fast tests and one default fit there; lists the versions that differ
+# from the lock. The venv is kept only if a step fails.
+RANGES := .venv-ranges
+check-ranges:
+	rm -rf $(RANGES)
+	$(PY) -m venv $(RANGES)
+	$(RANGES)/bin/python -m pip install -q --upgrade pip setuptools wheel
+	$(RANGES)/bin/python -m pip install -q torch==2.13.0
+	$(RANGES)/bin/python -m pip install -q -e ".[test,ray]"
+	$(RANGES)/bin/python -m pip freeze --all --exclude-editable > $(RANGES)/freeze.txt
+	$(RANGES)/bin/python .ci/compare_pins.py requirements.lock $(RANGES)/freeze.txt
+	$(RANGES)/bin/cbnirl --version
+	$(RANGES)/bin/pytest -q -x -p no:cacheprovider -m "not slow"
+	tmp=$$(mktemp -d) && $(RANGES)/bin/cbnirl fit --world semicircle --out $$tmp/run --no-progress \
+	  && test -s $$tmp/run/posterior.nc && rm -rf $$tmp
+	rm -rf $(RANGES)
+	@echo "check-ranges: pyproject's ranges install and pass"
 
 clean:
 	rm -rf build dist *.egg-info .pytest_cache .ruff_cache

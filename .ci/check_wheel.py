@@ -1,4 +1,5 @@
-"""Check a built wheel: package data inside, only ``cbnirl.*`` packages, and it imports on its own.
+"""Check a built wheel: package data and the ``py.typed`` markers inside, only ``cbnirl.*``
+packages, and it imports on its own.
 
 The wheel is unpacked into a temporary folder and imported with ``python -S`` (so the editable
 install's path hook in site-packages is not active), from a neutral working directory.
@@ -11,15 +12,20 @@ import sys
 import sysconfig
 import tempfile
 import zipfile
+from pathlib import Path
 
-REQUIRED = ("cbnirl/sim/assets/worlds/semicircle.json",)
 LAYERS = ("models", "inference", "sim", "analysis")
+# PEP 561: each layer is typed, so type checkers read its annotations.
+REQUIRED = ("cbnirl/sim/assets/worlds/semicircle.json",) + tuple(
+    f"cbnirl/{layer}/py.typed" for layer in LAYERS
+)
 PROBE = """
 import sys, cbnirl.sim, cbnirl.analysis.cli.main
 from cbnirl.sim.plane.builtins import semicircle
 assert cbnirl.sim.__file__.startswith(sys.argv[1]), cbnirl.sim.__file__
 assert not any(m in sys.modules for m in ("models", "inference", "sim", "analysis"))
 print("wheel imports from", sys.argv[1], "and loads", semicircle().name)
+assert cbnirl.analysis.cli.main.version() == sys.argv[2], cbnirl.analysis.cli.main.version()
 """
 
 
@@ -44,7 +50,9 @@ def main(wheel: str) -> int:
         zipfile.ZipFile(wheel).extractall(tmp)
         path = f"{tmp}:{sysconfig.get_paths()['purelib']}:{sysconfig.get_paths()['platlib']}"
         env = {"PYTHONPATH": path, "PATH": "/usr/bin:/bin"}
-        run = subprocess.run([sys.executable, "-S", "-c", PROBE, tmp], cwd=tmp, env=env, text=True)
+        version = Path(wheel).name.split("-")[1]  # {name}-{version}-{tags}.whl
+        probe = [sys.executable, "-S", "-c", PROBE, tmp, version]
+        run = subprocess.run(probe, cwd=tmp, env=env, text=True)
         if run.returncode != 0:
             return 1
     print(f"{wheel}: {len(names)} files, package data present")

@@ -6,7 +6,7 @@ from __future__ import annotations
 import warnings
 from typing import Any
 
-# numpyro before arviz: with lazy arviz loading the other order broke from_numpyro (STACK.md).
+# numpyro before arviz: with arviz's lazy loading, the other order breaks from_numpyro.
 import numpyro  # noqa: F401
 
 # isort: split

@@ -16,9 +16,9 @@ pays for compilation or caches):
     demonstrations of the built-in pipes (the task's workspace), from the home configuration;
 (e) the 5D fit on the straight pipe with the default problem config and
     ``FitConfig(method="cbnirl-subsets", eta=0.001)`` (the arm default; 4 chains, 500 warm-up,
-    3000 samples), split into
-    roadmap, projection, Q* and sampling (``Run.seconds``); the first fit in the process
-    (compilation included) and the median of the further ``--fit-repeats - 1``.
+    3000 samples), split into roadmap, projection, Q* and sampling (``Run.seconds``); the first
+    fit in the process (compilation included) and the median of the further
+    ``--fit-repeats - 1``.
 
 Prints a table and writes JSON with provenance.
 
@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from cbnirl.analysis.cli.arm import ARM_METHOD, ARM_TEMPERING, parse_tempering
+from cbnirl.analysis.jobs.arm_fit import ARM_BETAS, ARM_ETA, ARM_METHOD
 from cbnirl.analysis.store.io import atomic_write_json
 from cbnirl.analysis.store.provenance import provenance
 from cbnirl.sim.pipe.tube import BUILTIN_PIPES
@@ -260,9 +260,7 @@ def bench_fit(args: argparse.Namespace) -> dict:
         if v is not None
     }
     # As `cbnirl arm fit` does by default: per-feature constraint subsets, parallel tempering.
-    fit_cfg = FitConfig(
-        method=ARM_METHOD, eta=0.001, tempering=parse_tempering(ARM_TEMPERING), **sizes
-    )
+    fit_cfg = FitConfig(method=ARM_METHOD, eta=ARM_ETA, tempering=ARM_BETAS, **sizes)
     world = load_pipe_world("straight")
     rows = []
     for _ in range(args.fit_repeats):

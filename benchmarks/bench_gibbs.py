@@ -9,7 +9,8 @@ G = 87 candidate subgoals, C = 11 constraint rows, truncation K = 10. Measures, 
     compiled once, median of ``--repeats`` runs;
 (b) the whole default fit as a user pays it, in a fresh process each time: imports, building the
     problem, Q* precomputation and ``fit(FitConfig())`` (4 vectorized chains x (500 warm-up +
-    3000) sweeps, compilation included), with its parts; then a second fit in the same process;
+    3000) sweeps, compilation included; ``--fit-chains``, ``--fit-warmup`` and ``--fit-samples``
+    change them), with its parts; then a second fit in the same process;
 (c) the reference: the original kernel (``benchmarks/reference_gibbs.py``), measured the same way;
     and in (a), the kernel with one split-merge move per sweep (``cbnirl+sm``).
 
@@ -18,6 +19,10 @@ together, sequential ones one after the other (so 4 sequential chains advance at
 the rate of their combined throughput). Prints a table and writes JSON.
 
     .venv/bin/python benchmarks/bench_gibbs.py [--repeats 3] [--sweeps 2000] [--fit-repeats 3]
+
+A smoke run shrinks every size, e.g. ``--repeats 1 --sweeps 5 --settings 1-vectorized
+--kernels cbnirl --fit-repeats 1 --n-states 800 --fit-chains 1 --fit-warmup 5 --fit-samples 10
+--out /tmp/bench_gibbs.json``.
 """
 
 from __future__ import annotations
@@ -60,6 +65,7 @@ KERNELS = {
     "cbnirl+sm": partial(BlockedGibbs, split_merge=1),
 }
 SETTINGS = ((1, "vectorized"), (4, "vectorized"), (4, "sequential"))
+SETTING_NAMES = {f"{chains}-{method}": (chains, method) for chains, method in SETTINGS}
 
 
 def _problem(n_states: int, seed: int):
@@ -124,8 +130,9 @@ def _sampling_speed(name, chains, method, data, hyper, sweeps, repeats, seed) ->
     }
 
 
-def _fit_child(kernel: str, n_states: int, seed: int) -> dict:
-    """One whole default fit in this (fresh) process; its parts, then a second, warm fit."""
+def _fit_child(kernel: str, n_states: int, seed: int, sizes: dict[str, int]) -> dict:
+    """One whole default fit (``FitConfig(**sizes)``) in this (fresh) process; its parts, then a
+    second, warm fit."""
     import_seconds = time.perf_counter() - T_START
     compile_log: list[tuple[str, float]] = []
 
@@ -135,7 +142,7 @@ def _fit_child(kernel: str, n_states: int, seed: int) -> dict:
 
     jax.monitoring.register_event_duration_secs_listener(on_event)
     if kernel == "reference":
-        fit_module.BlockedGibbs = ReferenceBlockedGibbs  # fit() itself, with the old kernel
+        fit_module.BlockedGibbs = ReferenceBlockedGibbs  # fit() itself, with the reference kernel
     t0 = time.perf_counter()
     prep = prepare(
         semicircle(),
@@ -147,14 +154,14 @@ def _fit_child(kernel: str, n_states: int, seed: int) -> dict:
     qt = precompute_qtables(problem, progress=False)
     t2 = time.perf_counter()
     compile_log.clear()
-    res = fit(problem, qt, FitConfig(), progress=False)
+    res = fit(problem, qt, FitConfig(**sizes), progress=False)
     t3 = time.perf_counter()
     spent = {}
     for event, seconds in compile_log:
         spent[event] = spent.get(event, 0.0) + seconds
     report_seconds = _report_seconds(prep, qt, res)
     t4 = time.perf_counter()
-    again = fit(problem, qt, FitConfig(), progress=False)
+    again = fit(problem, qt, FitConfig(**sizes), progress=False)
     t5 = time.perf_counter()
     mode = res.mode
     return {
@@ -208,13 +215,17 @@ def _report_seconds(prep, qt, res) -> float:
         return time.perf_counter() - t0
 
 
-def _whole_fit(kernel: str, n_states: int, seed: int) -> dict:
+def _whole_fit(kernel: str, n_states: int, seed: int, sizes: dict[str, int]) -> dict:
     """:func:`_fit_child` in a fresh interpreter (compile and warm-up costs included)."""
     cmd = [sys.executable, __file__, "--fit-child", kernel, "--n-states", str(n_states)]
     cmd += ["--seed", str(seed)]
+    for name, value in sizes.items():
+        cmd += [f"--fit-{name}", str(value)]
     t0 = time.perf_counter()
-    out = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    out = subprocess.run(cmd, capture_output=True, text=True)
     wall = time.perf_counter() - t0
+    if out.returncode != 0:
+        raise RuntimeError(f"the {kernel} fit failed:\n{out.stderr[-3000:]}")
     row = json.loads(out.stdout.strip().splitlines()[-1])
     row["process_seconds"] = wall
     return row
@@ -235,7 +246,7 @@ FIT_PARTS = (
     ("build problem", "prepare_seconds"),
     ("Q* precomputation", "qstar_seconds"),
     ("fit(FitConfig())", "fit_seconds"),
-    ("  MCMC (init + compile + 3500 sweeps)", "fit_mcmc_seconds"),
+    ("  MCMC (init + compile + sweeps)", "fit_mcmc_seconds"),
     ("  of which XLA compilation", "fit_xla_compile_seconds"),
     ("  of which tracing + lowering", "fit_trace_lower_seconds"),
     ("  summaries (derived, mode)", "fit_summaries_seconds"),
@@ -267,26 +278,44 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sweeps", type=int, default=2000)
     ap.add_argument("--fit-repeats", type=int, default=3)
     ap.add_argument("--n-states", type=int, default=5000)
+    ap.add_argument("--fit-chains", type=int, default=None, help="default: FitConfig's")
+    ap.add_argument("--fit-warmup", type=int, default=None, help="default: FitConfig's")
+    ap.add_argument("--fit-samples", type=int, default=None, help="default: FitConfig's")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/bench_gibbs.json"))
+    ap.add_argument(
+        "--settings", nargs="+", choices=list(SETTING_NAMES), default=list(SETTING_NAMES),
+        help="(a): chains and chain method of each measurement (default all)",
+    )  # fmt: skip
+    ap.add_argument(
+        "--kernels", nargs="+", choices=["cbnirl", "cbnirl+sm"], default=["cbnirl", "cbnirl+sm"],
+        help="(a): the kernels measured against the reference (default both)",
+    )  # fmt: skip
     ap.add_argument("--fit-child", choices=sorted(KERNELS), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    sizes = {
+        name: getattr(args, f"fit_{name}")
+        for name in ("chains", "warmup", "samples")
+        if getattr(args, f"fit_{name}") is not None
+    }
     if args.fit_child:
-        print(json.dumps(_fit_child(args.fit_child, args.n_states, args.seed)))
+        print(json.dumps(_fit_child(args.fit_child, args.n_states, args.seed, sizes)))
         return 0
 
     load_before = os.getloadavg()
     fits = {}
     if args.fit_repeats > 0:  # first, while nothing else loads the machine
         for name in ("reference", "cbnirl"):
-            runs = [_whole_fit(name, args.n_states, args.seed) for _ in range(args.fit_repeats)]
+            runs = [
+                _whole_fit(name, args.n_states, args.seed, sizes) for _ in range(args.fit_repeats)
+            ]
             fits[name] = _median_fit(runs)
     problem, qt = _problem(args.n_states, args.seed)
     data, hyper = model_inputs(problem, qt, FitConfig())
     rows = [
         _sampling_speed(name, chains, method, data, hyper, args.sweeps, args.repeats, args.seed)
-        for chains, method in SETTINGS
-        for name in ("reference", "cbnirl", "cbnirl+sm")
+        for chains, method in (SETTING_NAMES[key] for key in args.settings)
+        for name in ("reference", *args.kernels)
     ]
     ref = {(r["chains"], r["chain_method"]): r for r in rows if r["kernel"] == "reference"}
     for r in rows:

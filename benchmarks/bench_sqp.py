@@ -1,6 +1,6 @@
 """The SQP planner of one arm leg: solve time per trajectory on the straight-pipe leg.
 
-The leg of ``tests/sim/test_sqp.py`` (e): the clamp threaded at the straight pipe's opening,
+The straight-pipe leg of ``tests/sim/sqp/test_solver.py``: the clamp threaded at the opening,
 the goal at its far end, aligned; ``centre_alignment <= 0.01`` and
 ``relative_orientation <= 0.1`` (about 0) at every waypoint; the pipe and the table as
 obstacles (margin 0.01 m); L = ``--waypoints`` (20). The start is perturbed ``--starts`` times

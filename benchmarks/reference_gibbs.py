@@ -1,5 +1,5 @@
-"""The ORIGINAL blocked Gibbs kernel (``inference/gibbs.py`` + ``inference/kernel.py`` at commit
-fc6694b), frozen here as the in-run speed reference of ``bench_gibbs.py``. Do not optimise it.
+"""The original blocked Gibbs kernel, frozen here as the in-run speed reference of
+``bench_gibbs.py`` (benchmarks/README.md names the version it freezes). Do not optimise it.
 
 It is the same sampler (same model, same conditionals); only the implementation differs.
 """
@@ -236,6 +236,11 @@ class ReferenceBlockedGibbs(MCMCKernel):
         ArviZ and ``numpyro.infer.util`` can use it.
     anneal : Anneal, optional
         Annealing for MAP search. ``None`` (default) samples the exact posterior.
+    betas, split_merge, split_merge_replicas
+        Accepted so that :func:`cbnirl.inference.sampler.fit.fit` can build this kernel as it
+        builds :class:`cbnirl.inference.sampler.kernel.BlockedGibbs`; the original kernel has
+        neither tempering nor split-merge moves, so only their "off" values (``None``, ``0``,
+        ``None``) are accepted.
 
     Notes
     -----
@@ -246,7 +251,20 @@ class ReferenceBlockedGibbs(MCMCKernel):
 
     sample_field = "latent"
 
-    def __init__(self, model, anneal: Anneal | None = None) -> None:
+    def __init__(
+        self,
+        model,
+        anneal: Anneal | None = None,
+        betas=None,
+        split_merge: int = 0,
+        split_merge_replicas: int | None = None,
+    ) -> None:
+        if betas is not None or split_merge != 0 or split_merge_replicas is not None:
+            raise ValueError(
+                "the reference kernel has no tempering or split-merge moves: "
+                f"got betas={betas!r}, split_merge={split_merge!r}, "
+                f"split_merge_replicas={split_merge_replicas!r}"
+            )
         self.model = model
         self.anneal = anneal
         self._cache = None

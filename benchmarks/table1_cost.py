@@ -26,7 +26,7 @@ from cbnirl.analysis.store.provenance import provenance
 
 PLANS = Path("runs/table1/plans")
 OUT = Path("benchmarks/results/table1_cost.json")
-TARGET_MIN = 60.0  # the budget for the whole table, local executor
+TARGET_MIN = 60.0  # budget in minutes for the whole table, local executor
 FULL_PLANS = 7 * 4 * 100  # rows x pipes x initial poses of the paper's table
 
 
@@ -51,7 +51,7 @@ def _stats(records: list[dict[str, Any]]) -> dict[str, Any]:
     solves = [
         n
         for p in poses
-        if "leg_qp_solves" in p  # records before they were kept: none
+        if "leg_qp_solves" in p  # records without the field are skipped
         for n, ok in zip(p["leg_qp_solves"], p["leg_success"], strict=True)
         if ok
     ]

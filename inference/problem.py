@@ -21,7 +21,6 @@ from cbnirl.models.mdp import constraint_mask
 from cbnirl.models.problem import Problem, validate_problem
 from cbnirl.sim.geometry import arc_length, resample_path
 from cbnirl.sim.plane.demos import expert_demo
-from cbnirl.sim.plane.features import features
 from cbnirl.sim.plane.projection import Demonstration, project_demo
 from cbnirl.sim.plane.roadmap import Roadmap, RoadmapConfig, build_roadmap, resolve_config
 from cbnirl.sim.plane.worlds import World
@@ -96,12 +95,12 @@ def _demo_features(
     # Windows are measured in world units (half an edge length each), not in demo samples, so
     # the selection does not depend on how densely the demonstration was recorded.
     n = max(2 * cfg.window, int(length[-1] / (0.5 * cfg.roadmap.d_max)) + 1)
-    along = features(world, resample_path(demo.path, n))
+    along = world.features(resample_path(demo.path, n))  # any world (cbnirl.sim.registry)
     ref_points = np.stack(
         [np.interp(demo.reference, length, demo.path[:, j]) for j in range(demo.path.shape[1])],
         axis=1,
     )
-    return along, features(world, ref_points)
+    return along, world.features(ref_points)
 
 
 ZETA_SCALES = (1.0, 1.25, 1.5, 2.0, 2.5, 3.0, 4.0)

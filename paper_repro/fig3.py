@@ -2,6 +2,9 @@
 it). Bottom: trained on one sinusoidal passage, replayed in a new one.
 
     python paper_repro/fig3.py
+
+Resumable sweeps under ``runs/fig3`` (``train``, ``test``); the figure and summary in
+``paper_repro/results/`` (``fig3.png``, ``fig3.json``).
 """
 
 from __future__ import annotations

@@ -24,6 +24,7 @@ from cbnirl.analysis.experiments.scripts import (
     publish,
 )
 from cbnirl.analysis.jobs.sweep import Task, run_sweep
+from cbnirl.analysis.methods import PLANE_METHODS, plane_models
 
 TRIAL = "cbnirl.analysis.experiments.plane:semicircle_trial"
 COLUMNS = ("method", "eta", "trials", "subgoals_mean", "dtw_total_mean", "dtw_total_std",
@@ -35,7 +36,7 @@ COLUMNS = ("method", "eta", "trials", "subgoals_mean", "dtw_total_mean", "dtw_to
 class Args(FitSettings):
     # A log grid from 1e-2 to 16 that holds 0.1 and 1 exactly (the paper's reference points).
     etas: tuple[float, ...] = (0.01, 0.03, 0.1, 0.3, 1.0, 2.0, 4.0, 8.0, 16.0)
-    methods: tuple[str, ...] = ("cbnirl", "bnirl", "maxent", "deepmaxent")
+    methods: tuple[str, ...] = tuple(PLANE_METHODS)  # cbnirl, bnirl, maxent, deepmaxent
     seeds: int = 5
     seed: int = 0  # trial seeds are seed, seed + 1, ...
     out: Path = Path("runs/fig4_left")
@@ -48,7 +49,7 @@ def tasks(args: Args) -> list[Task]:
     sampler = fit_kwargs(args)
     for s in range(args.seed, args.seed + args.seeds):
         for m in args.methods:
-            etas = args.etas if m in ("cbnirl", "bnirl") else (None,)
+            etas = args.etas if m in plane_models() else (None,)
             for eta in etas:
                 key = f"{m}_eta={eta:.4g}_seed={s}" if eta is not None else f"{m}_seed={s}"
                 kwargs = {"method": m, "eta": eta, "seed": s, **sampler}

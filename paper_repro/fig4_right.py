@@ -29,6 +29,7 @@ from cbnirl.analysis.experiments.scripts import (
     publish,
 )
 from cbnirl.analysis.jobs.sweep import Task, run_sweep
+from cbnirl.analysis.methods import plane_models
 from cbnirl.analysis.store.io import atomic_write_json
 
 FIT = "cbnirl.analysis.experiments.plane:passage_fit"
@@ -41,7 +42,7 @@ COLUMNS = ("method", "eta", "subgoals", "passages", "dtw_total_mean", "dtw_total
 class Args(FitSettings):
     passages: int = 1000
     etas: tuple[float, ...] = (0.01, 0.1, 1.0, 10.0)
-    methods: tuple[str, ...] = ("cbnirl", "bnirl")
+    methods: tuple[str, ...] = plane_models()  # cbnirl, bnirl
     train_h: float = 1.5  # the demonstrated passage
     train_w: float = 1.5
     train_theta0: float = 0.0

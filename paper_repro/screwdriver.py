@@ -8,9 +8,9 @@ alone: the arm is not planned.
 
     python paper_repro/screwdriver.py
 
-Measured at the defaults on a 2-core machine shared with other jobs (load about 5): 6.5 minutes
-of wall time; the fits and the test board alone took 1.8 minutes at a quieter time. A rerun
-resumes instead of recomputing.
+Resumable sweeps under ``runs/screwdriver``: ``train`` (one fit per method) and ``test`` (one
+task per board and chunk of initial poses); a rerun resumes instead of recomputing. Results in
+``paper_repro/results/screwdriver/``: ``screwdriver.{csv,png,json}``.
 """
 
 from __future__ import annotations
@@ -30,7 +30,9 @@ from cbnirl.analysis.experiments.scripts import (
     planned_results,
     publish,
 )
+from cbnirl.analysis.jobs.arm_fit import ARM_BETAS, ARM_ETA, ARM_TRUNCATION
 from cbnirl.analysis.jobs.sweep import SweepReport, Task, run_sweep
+from cbnirl.analysis.methods import PEG_METHODS, peg_method
 from cbnirl.analysis.store.io import atomic_write_json
 
 EXP = "cbnirl.analysis.experiments.screwdriver:"
@@ -38,12 +40,12 @@ EXP = "cbnirl.analysis.experiments.screwdriver:"
 
 @dataclass(frozen=True)
 class Args(FitSettings):
-    truncation: int = 10  # `cbnirl arm fit`'s defaults, as for the clamp
-    eta: float = 0.001
+    truncation: int = ARM_TRUNCATION  # `cbnirl arm fit`'s defaults, as for the clamp
+    eta: float = ARM_ETA
     alpha: float = 100.0
-    tempering: tuple[float, ...] = (1.0, 0.5, 0.25, 0.1)
+    tempering: tuple[float, ...] = ARM_BETAS
     leg_rule: str = "own+entry"  # see cbnirl.analysis.experiments.screwdriver.LEG_RULE
-    methods: tuple[str, ...] = ("cbnirl-subsets", "bnirl")
+    methods: tuple[str, ...] = tuple(PEG_METHODS)  # cbnirl-subsets, bnirl
     train_board: str = "train"
     test_boards: tuple[str, ...] = ("test", "train")  # the first is drawn; train: the same board
     n_poses: int = 100
@@ -58,7 +60,7 @@ def _train(args: Args, executor: dict, progress: bool) -> tuple[dict[str, Any], 
     kw = {"board": args.train_board, "seed": args.seed, "eta": args.eta, "alpha": args.alpha,
           "tempering": list(args.tempering), "leg_rule": args.leg_rule,
           **fit_kwargs(args)}  # fmt: skip
-    tasks = [Task(f"fit_{m}", EXP + "peg_fit", {"method": m, **kw}) for m in args.methods]
+    tasks = [Task(f"fit_{m}", peg_method(m).target, {"method": m, **kw}) for m in args.methods]
     report = run_sweep(tasks, args.out / "train", progress=progress, desc="fit", **executor)
     fail_on(report)
     done = planned_results(tasks, args.out / "train")

@@ -26,7 +26,6 @@ from pathlib import Path
 
 import numpy as np
 
-from cbnirl.analysis.cli.arm import ARM_ALPHA, ARM_SPLIT_MERGE, ARM_TEMPERING
 from cbnirl.analysis.experiments.scripts import (
     FitSettings,
     fail_on,
@@ -48,8 +47,10 @@ from cbnirl.analysis.experiments.table1 import (
     table1_figure,
     table_rows,
 )
+from cbnirl.analysis.jobs.arm_fit import ARM_ALPHA, ARM_SPLIT_MERGE, ARM_TEMPERING
 from cbnirl.analysis.jobs.arm_plan import TASK_FN, file_sha256
 from cbnirl.analysis.jobs.sweep import SweepReport, Task, run_sweep
+from cbnirl.analysis.methods import ARM_METHODS, LEARNED
 from cbnirl.analysis.store.io import atomic_savefig, atomic_write_json, atomic_write_text
 
 T1 = "cbnirl.analysis.experiments.table1:"
@@ -65,7 +66,7 @@ class Args(FitSettings):
     chunk: int = 10  # poses per plan task
     tempering: str = ARM_TEMPERING  # the arm's default (`cbnirl arm fit`)
     split_merge: int = ARM_SPLIT_MERGE  # split-merge moves per sweep, the arm's default
-    alpha: float = ARM_ALPHA  # the arm's default rationality (see cli_arm.ARM_ALPHA)
+    alpha: float = ARM_ALPHA  # the arm's default rationality (see arm_fit.ARM_ALPHA)
     maxent_iterations: int = 400  # Adam steps of the MaxEnt fit (the 2D baselines' default)
     seed: int = 0  # fits
     pose_seed: int = 0  # initial poses; pose k's roadmaps are seeded pose_seed + k
@@ -154,14 +155,14 @@ def plan_tasks(
     options = {"roadmap_cache": str(args.out / "roadmaps")}
     per_row = []
     for method, eta in rows_of(args):
-        row = fit_key(method, eta)
-        kwargs: dict = {"run_dir": None, "method": method, "n_states": None, "digest": None}
-        if method in MODELS:
+        row, entry = fit_key(method, eta), ARM_METHODS[method]
+        kwargs: dict = {"run_dir": None, "method": entry.plan, "n_states": None, "digest": None}
+        if entry.model is not None:  # a learned row: its fit's task
             fit = fits[row]
-            kwargs.update(method="learned", run_dir=fit["run_dir"], digest=fit["mode_sha256"])
+            kwargs.update(run_dir=fit["run_dir"], digest=fit["mode_sha256"])
         elif method == "maxent":
             kwargs.update(reward_file=str(reward_file), digest=file_sha256(reward_file))
-        if method in ("dijkstra", *MODELS):
+        if entry.roadmap:
             kwargs["n_states"] = args.n_states  # the roadmaps of the replays and of Dijkstra
         per_row.append((row, kwargs))
     # Chunk by chunk across every row and pipe: a sweep stopped part way leaves every cell of the
@@ -186,12 +187,13 @@ def write_filmstrip(args: Args, fits: dict, cells: dict) -> str | None:
         return None
     k = first_success(cells.get((row, FILMSTRIP_PIPE)))
     res = plan_initial_poses(
-        fits[row]["run_dir"], FILMSTRIP_PIPE, args.n_poses, args.pose_seed, "learned", [k],
+        fits[row]["run_dir"], FILMSTRIP_PIPE, args.n_poses, args.pose_seed, LEARNED, [k],
         args.n_states, keep_paths=True,
     )  # fmt: skip
     pose = res["poses"][0]
     outcome = "success" if pose["success"] else f"failed: {pose['reason'][:70]}"
-    title = (f"TO+CBN-IRL (eta {args.etas[0]:g}, trained on straight) on {FILMSTRIP_PIPE}, "
+    label = ARM_METHODS["cbnirl"].label
+    title = (f"{label} (eta {args.etas[0]:g}, trained on straight) on {FILMSTRIP_PIPE}, "
              f"initial pose {k}: {pose['legs']} legs, {outcome}")  # fmt: skip
     path = args.results / f"table1_{FILMSTRIP_PIPE}.png"
     atomic_savefig(path, filmstrip(FILMSTRIP_PIPE, np.asarray(pose.get("q")), title), dpi=100)

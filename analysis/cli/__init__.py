@@ -1,1 +1,1 @@
-"""cbnirl.analysis.cli.main."""
+"""cbnirl.analysis.cli: the ``cbnirl`` command line (entry point ``cli.main:main``)."""

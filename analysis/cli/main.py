@@ -14,29 +14,25 @@ from pathlib import Path
 
 from cbnirl.analysis.cli.arm import (
     SPLIT_MERGE_HELP,
-    ArmUsageError,
     add_arm_parser,
     add_split_merge_replicas,
     cmd_arm,
-    parse_tempering,
 )
-from cbnirl.analysis.cli.predict import PredictUsageError, add_predict_parser, cmd_predict
-from cbnirl.analysis.errors import RunError, SweepError
+from cbnirl.analysis.cli.predict import add_predict_parser, cmd_predict
+from cbnirl.analysis.errors import RunError, SweepError, UsageError
+from cbnirl.analysis.jobs.arm_fit import parse_tempering
 from cbnirl.models.errors import ModelInputError
 from cbnirl.sim.errors import InputError
+from cbnirl.sim.registry import load_world, world_kind
 
 EXIT_OK, EXIT_INPUT = 0, 2
-
-
-class CliError(Exception):
-    """A usage problem found after parsing (e.g. an output that exists)."""
 
 
 def _world_parser(sub: argparse._SubParsersAction) -> None:
     world = sub.add_parser("world", help="make or draw 2D worlds")
     wsub = world.add_subparsers(dest="world_cmd", required=True)
     make = wsub.add_parser("make", help="write a built-in world as a JSON file")
-    make.add_argument("name", choices=["semicircle", "sinusoid"])
+    make.add_argument("name", choices=world_kind("plane").builtins)
     make.add_argument("--h", type=float, default=1.5, help="sinusoid amplitude, in [0.5, 3]")
     make.add_argument("--w", type=float, default=1.5, help="sinusoid frequency, in [0.5, 3]")
     make.add_argument("--theta0", type=float, default=0.0, help="sinusoid phase, in [-pi, pi]")
@@ -47,7 +43,7 @@ def _world_parser(sub: argparse._SubParsersAction) -> None:
     show.add_argument("--out", type=Path, help="PNG to write (default: runs/<world>.png)")
 
 
-WORLD_HELP = "built-in name (semicircle, sinusoid[:h=..,w=..,theta0=..]) or JSON"
+WORLD_HELP = world_kind("plane").help  # cbnirl.sim.registry: the 2D worlds' built-ins
 
 
 def _problem_args(p: argparse.ArgumentParser, world_flag: bool = False) -> None:
@@ -124,12 +120,20 @@ def _fit_parser(sub: argparse._SubParsersAction) -> None:
     rep.add_argument("run_dir", type=Path)
 
 
+def version() -> str:
+    """The installed ``cbnirl`` distribution's version, as ``cbnirl --version`` prints it."""
+    from importlib import metadata
+
+    return metadata.version("cbnirl")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``cbnirl``."""
     parser = argparse.ArgumentParser(
         prog="cbnirl",
         description="CBN-IRL: subgoals and local constraints from a single demonstration.",
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {version()}")
     sub = parser.add_subparsers(dest="cmd", required=True)
     _world_parser(sub)
     _precompute_parser(sub)
@@ -157,14 +161,13 @@ def _float(text: str, name: str) -> float:
     try:
         return float(text)
     except ValueError:
-        raise CliError(f"{name}: expected a number or 'auto', got {text!r}") from None
+        raise UsageError(f"{name}: expected a number or 'auto', got {text!r}") from None
 
 
 def _load(args: argparse.Namespace):
-    from cbnirl.sim.plane.builtins import load_world
     from cbnirl.sim.plane.demos import load_demo
 
-    world = load_world(args.world)
+    world = load_world(args.world, "plane")
     demo = None if args.demo is None else load_demo(args.demo, dim=2, world=world)
     return world, demo
 
@@ -174,7 +177,7 @@ def _cmd_world_make(args: argparse.Namespace) -> int:
     from cbnirl.sim.plane.builtins import semicircle, sinusoid
 
     if args.out.exists() and not args.force:
-        raise CliError(f"{args.out}: exists (use --force to overwrite)")
+        raise UsageError(f"{args.out}: exists (use --force to overwrite)")
     world = semicircle() if args.name == "semicircle" else sinusoid(args.h, args.w, args.theta0)
     atomic_write_json(args.out, world.to_dict())
     print(f"wrote {args.name} world to {args.out}")
@@ -234,7 +237,7 @@ def _cmd_precompute(args: argparse.Namespace) -> int:
     from cbnirl.analysis.jobs.precompute import run_precompute, write_precompute
 
     if args.out.exists() and not args.force:
-        raise CliError(f"{args.out}: exists (use --force to replace it)")
+        raise UsageError(f"{args.out}: exists (use --force to replace it)")
     world, demo = _load(args)
     result = run_precompute(world, demo, _config(args), args.solver, not args.no_progress)
     out = write_precompute(result, args.out, force=args.force, tables=args.save_tables)
@@ -271,7 +274,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     from cbnirl.analysis.store.run import save_run
 
     if args.out.exists() and not args.force:
-        raise CliError(f"{args.out}: exists (use --force to replace it)")
+        raise UsageError(f"{args.out}: exists (use --force to replace it)")
     fit_cfg = _fit_config(args)
     fit_cfg.validate()
     world, demo = _load(args)
@@ -325,11 +328,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (
         InputError,
         ModelInputError,
-        CliError,
+        UsageError,
         RunError,
-        PredictUsageError,
         SweepError,
-        ArmUsageError,
     ) as exc:
         print(f"cbnirl: error: {exc}", file=sys.stderr)
         return EXIT_INPUT

@@ -6,11 +6,13 @@ import argparse
 import json
 from pathlib import Path
 
-WORLD_HELP = "built-in name (semicircle, sinusoid[:h=..,w=..,theta0=..]) or JSON"
+from cbnirl.analysis.errors import UsageError
+from cbnirl.sim.registry import load_world, world_kind, world_kind_of
 
-
-class PredictUsageError(Exception):
-    """Raised for an output that exists or a missing option (the CLI turns it into exit 2)."""
+WORLD_HELP = world_kind("plane").help  # cbnirl.sim.registry: the 2D worlds' built-ins
+# The option naming the new world, and what the message calls the world, per kind of world
+# (cbnirl.sim.registry) whose runs `cbnirl predict` replays.
+WORLD_OPTIONS = {"plane": ("--world", "2D"), "pipe": ("--pipe", "pipe")}
 
 
 def add_predict_parser(sub: argparse._SubParsersAction) -> None:
@@ -24,7 +26,7 @@ def add_predict_parser(sub: argparse._SubParsersAction) -> None:
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--world", help=WORLD_HELP + " (runs fitted on a 2D world)")
     where.add_argument(
-        "--pipe", help="built-in pipe or pipe JSON (runs fitted by `cbnirl arm fit`)"
+        "--pipe", help=world_kind("pipe").help + " (runs fitted by `cbnirl arm fit`)"
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the new world's roadmap (0)")
     p.add_argument("--n-states", type=int, help="roadmap states (default: the run's)")
@@ -41,24 +43,27 @@ def cmd_predict(args: argparse.Namespace) -> int:
     """Run ``cbnirl predict``; returns the exit code (errors propagate to the CLI)."""
     from cbnirl.analysis.jobs.predict import predict_config, predict_run, write_prediction
     from cbnirl.analysis.store.run import load_run
-    from cbnirl.sim.plane.builtins import load_world
 
     outputs = [args.out, args.out.with_suffix(".json")] + ([args.plot] if args.plot else [])
     if args.out.suffix.lower() != ".csv":
-        raise PredictUsageError(f"--out {args.out}: expected a .csv file")
+        raise UsageError(f"--out {args.out}: expected a .csv file")
     for path in outputs:
         if path.exists() and not args.force:
-            raise PredictUsageError(f"{path}: exists (use --force to overwrite)")
+            raise UsageError(f"{path}: exists (use --force to overwrite)")
     run, _ = load_run(args.run_dir)
-    trained_on_pipe = run.world.kind == "pipe"
-    if trained_on_pipe != (args.pipe is not None):
-        flag = "--pipe" if trained_on_pipe else "--world"
-        raise PredictUsageError(
-            f"{args.run_dir}: fitted on a {'pipe' if trained_on_pipe else '2D'} world; give {flag}"
+    kind = world_kind_of(run.world).name
+    if kind not in WORLD_OPTIONS:
+        replays = " or ".join(f"a {noun} world ({flag})" for flag, noun in WORLD_OPTIONS.values())
+        raise UsageError(
+            f"{args.run_dir}: fitted on a {kind} world; `cbnirl predict` replays runs fitted on "
+            f"{replays}"
         )
-    if trained_on_pipe:
+    flag, noun = WORLD_OPTIONS[kind]
+    if (args.pipe is not None) != (flag == "--pipe"):
+        raise UsageError(f"{args.run_dir}: fitted on a {noun} world; give {flag}")
+    if kind == "pipe":
         return _predict_pipe(args, run)
-    world = load_world(args.world)
+    world = load_world(args.world, "plane")
     extra = {} if args.n_states is None else {"roadmap_n_states": args.n_states}
     cfg = predict_config(run, seed=args.seed, max_steps=args.max_steps, **extra)
     pred, metrics = predict_run(run, world, cfg, progress=not args.no_progress)
@@ -76,9 +81,8 @@ def _predict_pipe(args: argparse.Namespace, run) -> int:
         predict_pipe_run,
         write_pipe_prediction,
     )
-    from cbnirl.sim.pipe.world import load_pipe_world
 
-    world = load_pipe_world(args.pipe)
+    world = load_world(args.pipe, "pipe")
     extra = {} if args.n_states is None else {"roadmap_n_states": args.n_states}
     cfg = pipe_predict_config(run, seed=args.seed, max_steps=args.max_steps, **extra)
     task, pred, metrics = predict_pipe_run(run, world, cfg, progress=not args.no_progress)

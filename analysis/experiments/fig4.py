@@ -13,14 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from cbnirl.analysis.experiments.scripts import stats  # noqa: E402
-
-LABELS = {"cbnirl": "CBN-IRL", "bnirl": "BN-IRL", "maxent": "MaxEnt", "deepmaxent": "Deep MaxEnt"}
-COLORS = {
-    "cbnirl": "tab:red",
-    "bnirl": "tab:blue",
-    "maxent": "tab:green",
-    "deepmaxent": "tab:purple",
-}
+from cbnirl.analysis.methods import PLANE_METHODS  # noqa: E402  labels and colours
 
 
 def fig4_left_rows(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -63,13 +56,13 @@ def fig4_left_figure(rows: list[dict[str, Any]]) -> plt.Figure:
     """DTW against the number of subgoals (mean +- std over seeds), baselines as bands."""
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(12, 4.8))
     floor = np.mean([r["floor_dtw_mean"] for r in rows])
-    for method in LABELS:
+    for method, entry in PLANE_METHODS.items():
         rs = [r for r in rows if r["method"] == method]
         if not rs:
             continue
         y = np.array([r["dtw_total_mean"] for r in rs])
         e = np.array([r["dtw_total_std"] for r in rs])
-        c, label = COLORS[method], LABELS[method]
+        c, label = entry.colour, entry.label
         if rs[0]["eta"] == "":
             # No eta: a line at the mean, the band from the best to the worst seed (a mean -
             # std band would dip below zero on the log axis).
@@ -129,13 +122,15 @@ def fig4_right_figure(rows: list[dict[str, Any]], records: list[dict], fits: dic
     data = [[r["results"][k]["dtw"] for r in records if k in r["results"]] for k in labels]
     parts = ax.boxplot(data, showfliers=False, patch_artist=True)
     for patch, k in zip(parts["boxes"], labels, strict=True):
-        patch.set_facecolor(COLORS[fits[k]["method"]])
+        patch.set_facecolor(PLANE_METHODS[fits[k]["method"]].colour)
         patch.set_alpha(0.5)
     ax.set_xticks(range(1, len(labels) + 1))
-    ax.set_xticklabels(
-        [f"{LABELS[fits[k]['method']]}\neta={fits[k]['eta']:g}\n{fits[k]['n_subgoals']} subgoals"
-         for k in labels], fontsize=8,
-    )  # fmt: skip
+    ticks = [
+        f"{PLANE_METHODS[fits[k]['method']].label}\neta={fits[k]['eta']:g}\n"
+        f"{fits[k]['n_subgoals']} subgoals"
+        for k in labels
+    ]
+    ax.set_xticklabels(ticks, fontsize=8)
     ax.set_yscale("log")
     ax.set_ylabel("DTW to the reference path (total)")
     n = max((len(d) for d in data), default=0)
@@ -156,8 +151,8 @@ def fig3_figure(panels: list[dict[str, Any]]) -> plt.Figure:
         draw_world(ax, panel["world"])
         ax.plot(*np.asarray(panel["reference"]).T, color="tab:blue", lw=3, alpha=0.35,
                 label="demonstration / reference")  # fmt: skip
-        method = panel["method"]
-        draw_trajectory(ax, panel["path"], panel["subgoals"], LABELS[method], COLORS[method])
+        method = PLANE_METHODS[panel["method"]]
+        draw_trajectory(ax, panel["path"], panel["subgoals"], method.label, method.colour)
         ax.set_title(panel["title"], fontsize=10)
         ax.legend(loc="lower center", fontsize=8)
     fig.tight_layout()

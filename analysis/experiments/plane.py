@@ -2,7 +2,9 @@
 
 Each function here is one task of a sweep (:mod:`cbnirl.analysis.jobs.sweep`): plain JSON-able
 arguments in, a JSON-able dict out, everything seeded. The paper_repro scripts only list tasks
-and summarise their results. Workers import this module by name, so JAX is loaded in the
+and summarise their results. A method's trial is its entry's in
+:data:`cbnirl.analysis.methods.PLANE_METHODS` (:func:`model_trial`, :func:`maxent_trial`,
+:func:`deep_maxent_trial`). Workers import this module by name, so JAX is loaded in the
 workers, not in the parent.
 """
 
@@ -11,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +21,7 @@ import numpy as np
 
 from cbnirl.analysis.jobs.fit import fit_world
 from cbnirl.analysis.jobs.predict import run_task
+from cbnirl.analysis.methods import PlaneMethod, plane_method
 from cbnirl.analysis.metrics import dtw_scores
 from cbnirl.analysis.store.run import Run
 from cbnirl.inference.problem import ProblemConfig, prepare
@@ -35,8 +39,6 @@ from cbnirl.sim.plane.demos import reference_path
 from cbnirl.sim.plane.roadmap import Roadmap, RoadmapConfig, build_roadmap
 from cbnirl.sim.plane.worlds import World
 
-MODEL_METHODS = ("cbnirl", "bnirl")
-BASELINES = ("maxent", "deepmaxent")
 PASSAGE_BOX = {"h": (0.5, 3.0), "w": (0.5, 3.0), "theta0": (-np.pi, np.pi)}
 
 
@@ -63,9 +65,13 @@ def _fit(world: World, method: str, eta: float, seed: int, sampler: dict) -> Run
     return fit_world(world, None, problem_cfg, fit_cfg, progress=False)
 
 
-def _model_trial(world, method, eta, seed, sampler) -> dict[str, Any]:
+def model_trial(
+    world: World, method: PlaneMethod, eta: float | None, seed: int, sampler: dict[str, Any]
+) -> dict[str, Any]:
+    """A model's trial: fit ``method.model`` at ``eta`` on ``world`` and replay the learned task
+    on the training roadmap."""
     t0 = time.perf_counter()
-    run = _fit(world, method, eta, seed, sampler)
+    run = _fit(world, method.model, float(eta), seed, sampler)
     fitted = time.perf_counter() - t0
     roadmap = run_roadmap(run)
     pred = rollout(run_task(run), world, roadmap, PredictConfig(seed=seed))
@@ -84,19 +90,16 @@ def _model_trial(world, method, eta, seed, sampler) -> dict[str, Any]:
     }
 
 
-def _baseline_trial(world, method, seed, sampler) -> dict[str, Any]:
-    from cbnirl.inference import baselines  # JAX/optax: loaded only by baseline tasks
+def _baseline_trial(world: World, seed: int, sampler: dict[str, Any], fit: Callable) -> dict:
+    # ``fit(neighbors, features, start, goal, visited)``: the baseline's result, with a reward.
+    from cbnirl.inference.baselines import greedy_rollout  # JAX/optax: baseline tasks only
 
     t0 = time.perf_counter()
     rm_cfg = RoadmapConfig(n_states=sampler["n_states"], seed=seed)
     prep = prepare(world, None, ProblemConfig(roadmap=rm_cfg), progress=False)
     rm = prep.roadmap
-    inputs = (rm.neighbors, rm.features, rm.start, rm.goal, prep.demo.visited)
-    if method == "maxent":
-        res = baselines.fit_maxent(*inputs, baselines.MaxEntConfig(seed=seed))
-    else:
-        res = baselines.fit_deep_maxent(*inputs, baselines.DeepMaxEntConfig(seed=seed))
-    out = baselines.greedy_rollout(rm.neighbors, res.reward, rm.start, rm.goal, max_steps=2000)
+    res = fit(rm.neighbors, rm.features, rm.start, rm.goal, prep.demo.visited)
+    out = greedy_rollout(rm.neighbors, res.reward, rm.start, rm.goal, max_steps=2000)
     points = rm.states[np.asarray(out.states)]
     return {
         "n_subgoals": None,
@@ -107,6 +110,28 @@ def _baseline_trial(world, method, seed, sampler) -> dict[str, Any]:
         "collisions": count_collisions(world, points),
         "seconds": {"fit": time.perf_counter() - t0},
     }
+
+
+def maxent_trial(
+    world: World, method: PlaneMethod, eta: float | None, seed: int, sampler: dict[str, Any]
+) -> dict[str, Any]:
+    """MaxEnt's trial (no eta): fit the reward on the roadmap, follow its greedy policy."""
+    from cbnirl.inference.baselines import MaxEntConfig, fit_maxent
+
+    return _baseline_trial(
+        world, seed, sampler, lambda *inputs: fit_maxent(*inputs, MaxEntConfig(seed=seed))
+    )
+
+
+def deep_maxent_trial(
+    world: World, method: PlaneMethod, eta: float | None, seed: int, sampler: dict[str, Any]
+) -> dict[str, Any]:
+    """Deep MaxEnt's trial (no eta): as :func:`maxent_trial` with an MLP reward."""
+    from cbnirl.inference.baselines import DeepMaxEntConfig, fit_deep_maxent
+
+    return _baseline_trial(
+        world, seed, sampler, lambda *inputs: fit_deep_maxent(*inputs, DeepMaxEntConfig(seed=seed))
+    )
 
 
 def semicircle_trial(
@@ -121,12 +146,8 @@ def semicircle_trial(
     world = semicircle()
     sampler = {"n_states": n_states, "chains": chains, "warmup": warmup, "samples": samples}
     sampler["truncation"] = truncation
-    if method in MODEL_METHODS:
-        out = _model_trial(world, method, float(eta), seed, sampler)
-    elif method in BASELINES:
-        out = _baseline_trial(world, method, seed, sampler)
-    else:
-        raise ValueError(f"method: expected one of {MODEL_METHODS + BASELINES}, got {method!r}")
+    entry = plane_method(method)  # the registry's (cbnirl.analysis.methods.PLANE_METHODS)
+    out = entry.resolve()(world, entry, eta, seed, sampler)
     ref = reference_path(world)
     out.update(dtw_scores(np.asarray(out["path"]), ref))
     out.update(dtw_scores(np.asarray(out["floor_path"]), ref, prefix="floor_"))

@@ -2,11 +2,11 @@
 
 Training (:func:`peg_fit`): CBN-IRL or BN-IRL on the expert demonstration of a pegboard, with the
 clamp task's sampler settings (eta 0.001, K = 10, parallel tempering 1, 0.5, 0.25, 0.1) but
-alpha 100, the clamp's default before it became 1000 (the screwdriver's results are of alpha
-100; ``cbnirl.analysis.cli.arm.ARM_ALPHA`` says why the clamp's changed), and the insertion
-task's tool roadmap (:func:`~cbnirl.sim.peg.world.peg_roadmap_config`). Testing
-(:func:`peg_test`): from initial tool poses on a (new) pegboard, every learned task is replayed as
-:func:`~cbnirl.inference.replay.tool.predict_pipe` replays it, and scored by
+alpha 100, at which the screwdriver's results are reported (the clamp's alpha is
+``cbnirl.analysis.jobs.arm_fit.ARM_ALPHA``), and the insertion task's tool roadmap
+(:func:`~cbnirl.sim.peg.world.peg_roadmap_config`).
+Testing (:func:`peg_test`): from initial tool poses on a (new) pegboard, every learned task is
+replayed as :func:`~cbnirl.inference.replay.tool.predict_pipe` replays it, and scored by
 :func:`peg_metrics`. Plain JSON-able arguments in, a JSON-able dict out, everything seeded; the
 paper_repro script only lists tasks and summarises their results.
 """
@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from cbnirl.analysis.experiments.plane import file_digest
+from cbnirl.analysis.jobs.arm_fit import ARM_BETAS, ARM_ETA, ARM_TRUNCATION
 from cbnirl.analysis.jobs.fit import fit_world
 from cbnirl.analysis.store.run import Run, mode_dict
 from cbnirl.inference.problem import ProblemConfig
@@ -36,19 +37,16 @@ from cbnirl.sim.peg.world import EDGE_STEP, INSERT_DEPTH, PegWorld, peg_roadmap_
 from cbnirl.sim.tool.roadmap import build_tool_roadmap
 from cbnirl.sim.tool.space import interpolate, split
 
-ARM_TEMPERING = (1.0, 0.5, 0.25, 0.1)  # as `cbnirl arm fit` (cbnirl.analysis.cli.arm)
 # Success asks the tool to stay co-axial once its tip is in the hole: the axis within this
 # angle of the hole's (about 8.6 degrees; at the insertion depth the walls alone allow up to 36,
 # tilting across a side) and the tip within the hole's half-side of its axis.
 COAXIAL_ANGLE = 0.15
 DEPTH_TOLERANCE = 0.003  # metres short of the insertion depth that still count as inserted
 # The replayed task: each partition's subgoal under its own constraint, entered freely where the
-# demonstration entered the band late (the rule of the clamp's Table 1,
-# cbnirl.analysis.experiments.table1;
-# the paper's "we hold z_i until reaching g_zi"). The default rule, "majority", gives a leg the
-# constraint most of its stretch of demonstration had: with seed 1 the co-axial partition owns
-# the insertion down to 5 mm into the hole, but the approach before it is the larger part of
-# that stretch, so no leg kept the constraint.
+# demonstration entered the band late (cbnirl.inference.replay.task.task_from_mode; the paper's
+# "we hold z_i until reaching g_zi"). The default rule, "majority", gives a leg the constraint
+# most of its stretch of demonstration had: the co-axial partition owns the insertion, but the
+# approach before it is the larger part of that stretch, so no leg would keep the constraint.
 LEG_RULE = "own+entry"
 
 
@@ -66,12 +64,13 @@ def fit_peg(board: str, fit_cfg: FitConfig, n_states: int = 5000, progress: bool
 
 def peg_fit(
     method: str, board: str = "train", seed: int = 0, n_states: int = 5000, chains: int = 4,
-    warmup: int = 500, samples: int = 3000, truncation: int = 10, eta: float = 0.001,
+    warmup: int = 500, samples: int = 3000, truncation: int = ARM_TRUNCATION, eta: float = ARM_ETA,
     alpha: float = 100.0, tempering: list[float] | None = None, leg_rule: str = LEG_RULE,
 ) -> dict[str, Any]:  # fmt: skip
     """Training task: fit one method; the learned task (legs by ``leg_rule``, see
-    :func:`~cbnirl.inference.replay.task.task_from_mode`), the posterior mode, the demonstration."""
-    betas = ARM_TEMPERING if tempering is None else tuple(tempering)
+    :func:`~cbnirl.inference.replay.task.task_from_mode`), the posterior mode, the demonstration.
+    ``tempering`` None: the clamp's (:data:`~cbnirl.analysis.jobs.arm_fit.ARM_BETAS`)."""
+    betas = ARM_BETAS if tempering is None else tuple(tempering)
     fit_cfg = FitConfig(
         method=method, alpha=alpha, eta=eta, num_slots=truncation, chains=chains,
         warmup=warmup, samples=samples, seed=seed, tempering=betas or None,

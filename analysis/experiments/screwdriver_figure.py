@@ -14,6 +14,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
+from cbnirl.analysis.methods import PEG_METHODS, peg_method
 from cbnirl.analysis.report.figures import part_color  # also selects the Agg backend
 from cbnirl.sim.peg.board import Pegboard
 from cbnirl.sim.peg.screwdriver import SHAFT_LENGTH
@@ -22,7 +23,6 @@ from cbnirl.sim.tool.space import split
 # Each box's 6 faces as corner indices (corners ordered by the signs of x, y, z, z fastest).
 FACES = ((0, 1, 3, 2), (4, 5, 7, 6), (0, 1, 5, 4), (2, 3, 7, 6), (0, 2, 6, 4), (1, 3, 7, 5))
 SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
-METHOD_STYLE = {"cbnirl-subsets": ("tab:blue", "-"), "bnirl": ("tab:orange", "--")}
 
 
 def draw_board(ax, board: Pegboard) -> None:
@@ -63,14 +63,15 @@ def _train_panel(ax, board: Pegboard, fits: dict[str, dict[str, Any]]) -> None:
     ax.plot(*demo[:, :3].T, color="k", lw=2, label="demonstration", zorder=4)
     draw_shaft(ax, demo[0], "0.4")
     for k, (method, fit) in enumerate(fits.items()):
-        color = METHOD_STYLE.get(method, ("k", "-"))[0]
+        color = peg_method(method).colour
         marker, size = ("o", 130) if k == 0 else ("s", 45)  # the second inside the first
         for j, part in enumerate(fit["mode"]["partitions"]):
             x = np.asarray(part["subgoal_position"])
             fill = part_color(j) if part["constraint"] else "none"  # see through to the first
             ax.scatter(*x[:3], s=size, marker=marker, color=fill, edgecolor=color, linewidth=2,
                        depthshade=False, zorder=6 + k)  # fmt: skip
-        label = f"{method}: {fit['n_subgoals']} subgoal" + ("s" * (fit["n_subgoals"] != 1))
+        plural = "s" * (fit["n_subgoals"] != 1)
+        label = f"{peg_method(method).label}: {fit['n_subgoals']} subgoal{plural}"
         ax.plot([], [], marker, mfc="none", mec=color, mew=2, ls="", label=label)
     ax.set_title("training board: demonstration, subgoals\n(filled: with a constraint)")
     _equal_box(ax, np.vstack([board.corners(), demo[:, :3]]))
@@ -81,14 +82,15 @@ def _test_panel(ax, board: Pegboard, paths: list[dict[str, Any]], counts: dict[s
     draw_board(ax, board)
     points = [board.corners()]
     for method in counts:
-        color, style = METHOD_STYLE.get(method, ("k", "-"))
+        entry = peg_method(method)
+        color, style = entry.colour, entry.linestyle
         for row in (r for r in paths if r["method"] == method):
             path = np.asarray(row["path"])
             ax.plot(*path[:, :3].T, style, color=color, lw=1.5, zorder=4)
             draw_shaft(ax, path[0], "0.4")  # the start, shared by the methods
             draw_shaft(ax, path[-1], color)
             points.append(path[:, :3])
-        ax.plot([], [], style, color=color, label=f"{method}: {counts[method]} successes")
+        ax.plot([], [], style, color=color, label=f"{entry.label}: {counts[method]} successes")
     ax.plot([], [], color="0.4", lw=3, alpha=0.5, label="shaft at the start")
     ax.set_title(f"test board: {len(paths) // max(len(counts), 1)} replays per method")
     _equal_box(ax, np.vstack(points))
@@ -97,14 +99,15 @@ def _test_panel(ax, board: Pegboard, paths: list[dict[str, Any]], counts: dict[s
 
 def _orientation_panel(ax, rows: list[dict[str, Any]], threshold: float) -> None:
     """Each replay's largest tilt from the hole's axis once the tip is in the hole."""
-    methods = sorted({r["method"] for r in rows}, key=lambda m: m != "cbnirl-subsets")
+    first = next(iter(PEG_METHODS))  # the registry's first (CBN-IRL) first, the others sorted
+    methods = sorted({r["method"] for r in rows}, key=lambda m: m != first)
     for k, method in enumerate(methods):
-        color = METHOD_STYLE.get(method, ("k", "-"))[0]
+        color = peg_method(method).colour
         tilt = [r["max_relative_orientation_in_hole"] for r in rows if r["method"] == method]
         jitter = np.linspace(-0.25, 0.25, max(len(tilt), 1))[: len(tilt)]
         ax.scatter(k + jitter, tilt, s=12, color=color, alpha=0.7)
     ax.axhline(threshold, color="tab:red", ls=":", label=f"co-axial limit {threshold} rad")
-    ax.set_xticks(range(len(methods)), methods)
+    ax.set_xticks(range(len(methods)), [peg_method(m).label for m in methods])
     ax.set_ylabel("largest tilt in the hole (rad)")
     ax.set_title("every replay on the test board")
     ax.legend(fontsize=7)

@@ -1,11 +1,12 @@
 """Table 1 of the paper (5D clamp passing) as sweep tasks, and its table, figure and filmstrip.
 
 Training: the expert's demonstration on the straight pipe, fitted as ``cbnirl arm fit`` fits
-(:func:`~cbnirl.analysis.cli.arm.fit_arm`, the arm's defaults: tempering included), once per
+(:func:`~cbnirl.analysis.jobs.arm_fit.fit_arm`, the arm's defaults: tempering included), once per
 model and eta (:func:`fit_task`), and the MaxEnt reward once on one of those runs
 (:func:`maxent_task`). Testing: :func:`cbnirl.analysis.jobs.arm_plan.plan_initial_poses`, one
-sweep task per pipe, method (and eta) and chunk of initial poses. The paper_repro script lists
-the tasks and turns the results into the table with the functions here.
+sweep task per pipe, method (and eta) and chunk of initial poses. The rows, their labels and
+planners are :data:`cbnirl.analysis.methods.ARM_METHODS`. The paper_repro script lists the tasks
+and turns the results into the table with the functions here.
 """
 
 from __future__ import annotations
@@ -22,18 +23,15 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from cbnirl.analysis.jobs.arm_plan import arm_task, run_digest, summarise  # noqa: E402
+from cbnirl.analysis.jobs.arm_fit import ARM_ALPHA, ARM_TEMPERING  # noqa: E402
+from cbnirl.analysis.jobs.arm_plan import run_digest, summarise  # noqa: E402
+from cbnirl.analysis.jobs.arm_planners import arm_task  # noqa: E402
+from cbnirl.analysis.methods import ARM_METHODS, arm_models  # noqa: E402
+from cbnirl.sim.registry import world_kind  # noqa: E402
 
-PIPES = ("straight", "bend90", "bend180", "multibend")
-MODELS = {"bnirl": "bnirl", "cbnirl": "cbnirl-subsets"}  # Table 1 name -> model variant
-ROWS = ("human", "maxent", "bnirl", "cbnirl", "dijkstra")  # the table's order
-LABELS = {
-    "human": "TO+Human",
-    "maxent": "TO+MaxEnt",
-    "bnirl": "TO+BN-IRL",
-    "cbnirl": "TO+CBN-IRL",
-    "dijkstra": "Dijkstra",
-}
+PIPES = world_kind("pipe").builtins  # the built-in pipes, in the paper's column order
+MODELS = arm_models()  # Table 1 name -> model variant, of the learned rows
+ROWS = tuple(ARM_METHODS)  # the table's order
 # The paper's Table 1 (successes of 100): per pipe, or per pipe a pair (eta 1e-3, eta 10);
 # Dijkstra has no row ("succeeded where a single subgoal could be used", text of Sec. 5).
 PAPER = {
@@ -55,7 +53,7 @@ def fit_key(method: str, eta: float | None = None) -> str:
 
 def fit_task(
     method: str, eta: float, seed: int, run_dir: str, n_states: int = 5000, chains: int = 4,
-    warmup: int = 500, samples: int = 3000, truncation: int = 20, tempering: str = "1,0.5,0.25,0.1",
+    warmup: int = 500, samples: int = 3000, truncation: int = 20, tempering: str = ARM_TEMPERING,
     alpha: float | None = None, split_merge: int = 0,
 ) -> dict[str, Any]:  # fmt: skip
     """Fit ``method`` (``cbnirl`` or ``bnirl``) on the straight pipe's expert demonstration and
@@ -67,7 +65,7 @@ def fit_task(
         The fit's subgoal count and posterior summary, ``run_dir`` and the digest of its
         ``mode.json`` (:func:`~cbnirl.analysis.jobs.arm_plan.run_digest`).
     """
-    from cbnirl.analysis.cli.arm import ARM_ALPHA, arm_fit_config, fit_arm
+    from cbnirl.analysis.jobs.arm_fit import arm_fit_config, fit_arm
     from cbnirl.analysis.report.html import write_report
     from cbnirl.analysis.store.run import save_run
     from cbnirl.sim.pipe.world import load_pipe_world
@@ -145,7 +143,7 @@ def table_rows(
         fit = fits.get(key, {})
         paper = PAPER.get((method, eta))
         row: dict[str, Any] = {
-            "method": LABELS[method],
+            "method": ARM_METHODS[method].label,
             "eta": "" if eta is None else eta,
             "subgoals": fit.get("n_subgoals", ""),
             "paper_subgoals": PAPER_SUBGOALS.get((method, eta), ""),
@@ -227,7 +225,7 @@ def filmstrip(
 ) -> plt.Figure:
     """``frames`` renders of the arm along joint path ``q (T, 6)`` on ``pipe``, evenly spaced in
     path index, the clamp's whole path drawn in green in each."""
-    from cbnirl.inference.planning.plan import dense_path
+    from cbnirl.inference.planning import dense_path
     from cbnirl.sim.arm.scene import ArmScene
     from cbnirl.sim.pipe.world import load_pipe_world
 

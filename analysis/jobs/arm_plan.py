@@ -2,21 +2,24 @@
 
 :func:`plan_initial_poses` draws ``n_poses`` initial clamp poses about the pipe's opening
 (:func:`~cbnirl.sim.arm.initial_poses.sample_initial_poses`, seeded), each with its arm
-configuration, and plans the chosen ones with one method:
+configuration, and plans the chosen ones with one method of
+:func:`cbnirl.analysis.methods.arm_plan_methods` (its planner in
+:mod:`cbnirl.analysis.jobs.arm_planners`):
 
-- ``learned``: TO + the run's learned task (:func:`~cbnirl.inference.planning.plan.plan_task`):
+- ``learned``: TO + the run's learned task (:func:`~cbnirl.inference.planning.plan_task`):
   TO+CBN-IRL for a CBN-IRL run, TO+BN-IRL for a BN-IRL run (the same code; BN-IRL's task has no
-  constraints). The task is the posterior mode with rule ``"own+held"`` (:func:`arm_task`: each
-  partition's own constraint, or, for an unconstrained one, the constraint most of the way to its
-  subgoal held; plus every other band of the mode the demonstration held all the way; and an
-  entry leg where the demonstration enters a band late).
+  constraints). The task is the posterior mode with rule ``"own+held"``
+  (:func:`~cbnirl.analysis.jobs.arm_planners.arm_task`: each partition's own constraint, or, for
+  an unconstrained one, the constraint most of the way to its subgoal held; plus every other band
+  of the mode the demonstration held all the way; and an entry leg where the demonstration
+  enters a band late).
 - ``human``: TO + the hand-written far-end goal
-(:func:`~cbnirl.inference.planning.plan.plan_far_end`).
+  (:func:`~cbnirl.inference.planning.plan_far_end`).
 - ``maxent``: TO + a MaxEnt reward on the tool features
-(:mod:`cbnirl.inference.baselines.arm_maxent`),
-  fitted on the run's demonstration or read from a file.
+  (:mod:`cbnirl.inference.baselines.arm_maxent`), fitted on the run's demonstration or read from
+  a file.
 - ``dijkstra``: the roadmap baseline
-(:func:`~cbnirl.inference.baselines.arm_dijkstra.plan_dijkstra`).
+  (:func:`~cbnirl.inference.baselines.arm_dijkstra.plan_dijkstra`).
 
 Pose ``k``'s replay and Dijkstra roadmaps are seeded ``seed + k``. Sampling the same
 ``(n_poses, seed)`` gives the same poses, so a sweep can plan a sample in chunks
@@ -27,10 +30,9 @@ also a sweep task (``"cbnirl.analysis.jobs.arm_plan:plan_initial_poses"``).
 from __future__ import annotations
 
 import hashlib
-import json
 import time
 from collections import Counter
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -38,23 +40,16 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from cbnirl.inference.planning.plan import TaskPlan
+from cbnirl.analysis.jobs.arm_planners import Planner, PlannerInputs
+from cbnirl.analysis.methods import LEARNED, arm_label, arm_plan_methods, arm_planner
+from cbnirl.inference.planning import TaskPlan
 from cbnirl.sim.arm.initial_poses import InitialPoses, sample_initial_poses
 from cbnirl.sim.arm.kinematics import ArmKinematics
 from cbnirl.sim.arm.scene import ArmScene
 from cbnirl.sim.pipe.world import PipeWorld, load_pipe_world, pipe_world
-from cbnirl.sim.tool.roadmap import RoadmapBuilder
 from cbnirl.sim.tool.space import split
 
-METHODS = ("learned", "human", "maxent", "dijkstra")
-LEG_RULE = "own+held"  # the arm's rule: see cbnirl.inference.replay.task.held_bands
-# Never carried into a leg by "own+held": the planner holds clearance itself (PlanConfig.margin).
-HELD_EXCLUDE = ("collision",)
-DEFAULT_N_STATES = 5000  # roadmap states of Dijkstra without a run (ToolRoadmapConfig's default)
 TASK_FN = "cbnirl.analysis.jobs.arm_plan:plan_initial_poses"
-
-# One planner call: (pose's world, q0, pose index, scene, kinematics) -> (plan, extra record).
-Planner = Callable[[PipeWorld, np.ndarray, int, ArmScene, ArmKinematics], tuple[TaskPlan, dict]]
 
 
 def file_sha256(path: str | Path) -> str:
@@ -66,17 +61,6 @@ def run_digest(run_dir: str | Path) -> str:
     """The digest that identifies a run's learned task: that of its ``mode.json`` (config.json
     holds a creation time; the posterior mode and the problem it indexes fix the task)."""
     return file_sha256(Path(run_dir) / "mode.json")
-
-
-def method_label(method: str, fit_method: str | None = None) -> str:
-    """The Table 1 row name of a method (``learned`` by the run's model variant)."""
-    if method == "learned":
-        if fit_method is None:
-            return "TO+learned"
-        if fit_method.startswith("cbnirl"):
-            return "TO+CBN-IRL"
-        return "TO+BN-IRL" if fit_method == "bnirl" else f"TO+{fit_method}"
-    return {"human": "TO+Human", "maxent": "TO+MaxEnt", "dijkstra": "Dijkstra"}[method]
 
 
 def _pipe_key(spec: str) -> tuple[str, int]:
@@ -109,66 +93,6 @@ def pose_world(base: PipeWorld, state: np.ndarray) -> PipeWorld:
     """``base``'s pipe with the clamp starting at pose vector ``state (6,)``."""
     p, u = split(np.asarray(state, float)[None], base.weight)
     return pipe_world(base.pipe, np.concatenate([p[0], u[0]]), base.weight)
-
-
-def arm_task(run: Any) -> Any:
-    """The learned task a run of ``cbnirl arm fit`` replays: its posterior mode under the arm's
-    leg rule (:data:`LEG_RULE`, :data:`HELD_EXCLUDE`), a
-    :class:`~cbnirl.inference.replay.task.LearnedTask`."""
-    from cbnirl.inference.replay.task import task_from_mode
-
-    mode = run.result.mode
-    return task_from_mode(run.problem, run.layout, mode, LEG_RULE, HELD_EXCLUDE)
-
-
-def _learned_planner(run: Any, n_states: int | None, seed: int, build: RoadmapBuilder) -> Planner:
-    from cbnirl.analysis.jobs.arm_predict import pipe_predict_config
-    from cbnirl.inference.planning.plan import PlanConfig, plan_task
-
-    task = arm_task(run)
-    extra = {} if n_states is None else {"roadmap_n_states": n_states}
-
-    def plan(world, q0, k, scene, kin):
-        cfg = pipe_predict_config(run, seed=seed + k, **extra)
-        out, pred = plan_task(task, world, q0, cfg, PlanConfig(), scene, kin, build)
-        return out, {"replay_reached": bool(pred.reached_goal), "replay_legs": len(pred.legs)}
-
-    return plan
-
-
-def _dijkstra_planner(run: Any, n_states: int | None, seed: int, build: RoadmapBuilder) -> Planner:
-    from cbnirl.inference.baselines.arm_dijkstra import plan_dijkstra
-    from cbnirl.sim.tool.roadmap import ToolRoadmapConfig
-
-    rm = dict(run.config["problem"]["roadmap"]) if run is not None else {}
-    rm["n_states"] = n_states or rm.get("n_states", DEFAULT_N_STATES)
-
-    def plan(world, q0, k, scene, kin):
-        cfg = ToolRoadmapConfig(**{**rm, "seed": seed + k})
-        return plan_dijkstra(world, q0, cfg, scene, kin, build), {}
-
-    return plan
-
-
-def _human_planner() -> Planner:
-    from cbnirl.inference.planning.plan import plan_far_end
-
-    return lambda world, q0, k, scene, kin: (plan_far_end(world, q0, None, scene, kin), {})
-
-
-def load_reward(path: str | Path) -> Any:
-    """A MaxEnt tool reward from JSON: ``ToolReward.to_dict()`` itself, or a file holding it
-    under ``"reward"`` (the results file of a ``maxent`` plan, or of the Table 1 fit)."""
-    from cbnirl.inference.baselines.arm_maxent import ToolReward
-
-    data = json.loads(Path(path).read_text())
-    return ToolReward.from_dict(data.get("reward", data) if isinstance(data, dict) else data)
-
-
-def _maxent_planner(reward: Any) -> Planner:
-    from cbnirl.inference.baselines.arm_maxent import plan_maxent
-
-    return lambda world, q0, k, scene, kin: (plan_maxent(world, q0, reward, None, scene, kin), {})
 
 
 def pose_record(index: int, plan: TaskPlan, seconds: float, extra: dict) -> dict[str, Any]:
@@ -229,8 +153,8 @@ def summarise(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
     fails = Counter(failure_kind(r["reason"]) for r in records if not r["success"])
     return {
         "successes": int(sum(r["success"] for r in records)),
-        # successes with a band the planner widened (PlanConfig.widen); records from before
-        # the widening have no scales
+        # successes with a band the planner widened (PlanConfig.widen); a record without
+        # leg_zeta_scale counts as not widened
         "widened": int(
             sum(r["success"] and max(r.get("leg_zeta_scale") or [1.0]) > 1.0 for r in records)
         ),
@@ -261,11 +185,11 @@ def fit_info(run: Any) -> dict[str, Any]:
 def _check(
     method: str, n_poses: int, pose_indices: Sequence[int] | None, run_dir, reward_file
 ) -> list[int]:
-    if method not in METHODS:
-        raise ValueError(f"method: expected one of {METHODS}, got {method!r}")
+    if method not in arm_plan_methods():
+        raise ValueError(f"method: expected one of {arm_plan_methods()}, got {method!r}")
     if not isinstance(n_poses, int) or n_poses < 1:
         raise ValueError(f"n_poses: expected an integer >= 1, got {n_poses!r}")
-    if method == "learned" and run_dir is None:
+    if method == LEARNED and run_dir is None:
         raise ValueError("run_dir: method 'learned' needs a run directory of `cbnirl arm fit`")
     if method == "maxent" and run_dir is None and reward_file is None:
         raise ValueError("run_dir: method 'maxent' needs a run to fit on, or a reward_file")
@@ -285,6 +209,7 @@ def _planner(
     out: dict[str, Any],
     roadmap_cache: str | None = None,
 ) -> Planner:
+    # The method's planner factory, from the registry (cbnirl.analysis.methods.ARM_METHODS).
     from cbnirl.sim.tool.roadmap import build_tool_roadmap
 
     build = build_tool_roadmap
@@ -292,23 +217,8 @@ def _planner(
         from cbnirl.analysis.store.roadmap_cache import cached_builder
 
         build = cached_builder(roadmap_cache)
-    if method == "learned":
-        return _learned_planner(run, n_states, seed, build)
-    if method == "human":
-        return _human_planner()
-    if method == "dijkstra":
-        return _dijkstra_planner(run, n_states, seed, build)
-    if reward_file is not None:
-        reward = load_reward(reward_file)
-    else:
-        # Imported here: the MaxEnt baseline loads JAX and optax, which the others need not.
-        from cbnirl.inference.baselines.arm_maxent import fit_tool_maxent
-
-        t0 = time.perf_counter()
-        reward = fit_tool_maxent(run)
-        out["reward"] = reward.to_dict()  # reusable: `--reward RESULTS.json`
-        out["seconds"]["maxent_fit"] = time.perf_counter() - t0
-    return _maxent_planner(reward)
+    factory = arm_planner(method).resolve()
+    return factory(PlannerInputs(run, n_states, seed, build, reward_file, out))
 
 
 def plan_initial_poses(
@@ -379,7 +289,7 @@ def plan_initial_poses(
     t_start = time.perf_counter()
     indices = _check(method, n_poses, pose_indices, run_dir, reward_file)
     guarded = reward_file if method == "maxent" and reward_file else None
-    if method == "learned":
+    if method == LEARNED:
         guarded = str(Path(run_dir) / "mode.json")
     if digest is not None and guarded is not None and file_sha256(guarded) != digest:
         raise ValueError(f"{guarded}: changed since the plans were set up (digest differs)")
@@ -405,10 +315,10 @@ def plan_initial_poses(
         record["q0"] = poses.q[k].tolist()
         records.append(record)
     out["seconds"]["total"] = time.perf_counter() - t_start
-    fit = fit_info(run) if run is not None and method == "learned" else None
+    fit = fit_info(run) if run is not None and method == LEARNED else None
     return {
         "method": method,
-        "label": method_label(method, fit["method"] if fit else None),
+        "label": arm_label(method, fit["method"] if fit else None),
         "pipe": base.name,
         "n_poses": n_poses,
         "seed": seed,

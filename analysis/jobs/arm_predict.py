@@ -31,9 +31,8 @@ POSE_HEADER = ("x", "y", "z", "ux", "uy", "uz")
 
 
 # Feature distance beyond which a subgoal has no counterpart in a new pipe (PredictConfig.
-# skip_distance). Measured on Table 1's four fits, 8 poses of each pipe: every leg within 0.37
-# but one, 0.98-0.99 in every pose of every pipe, the straight one included: an eta 10
-# partition whose subgoal (relative_orientation 1.1) lies outside its own band (<= 0.15).
+# skip_distance). On Table 1's fits the legs' feature distances fall well below 0.5, except for
+# a subgoal that lies outside its own partition's band and has no match in any pipe.
 ARM_SKIP_DISTANCE = 0.5
 
 

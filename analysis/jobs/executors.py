@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import functools
 import importlib
+import importlib.util
 import json
 import logging
 import multiprocessing
@@ -22,14 +23,16 @@ import traceback
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from types import ModuleType
 from typing import Any
 
 import cloudpickle
 
-from cbnirl.analysis.errors import SweepError
+from cbnirl.analysis.errors import SweepError, UsageError
 from cbnirl.analysis.store.io import _default
 
 EXECUTORS = ("local", "ray")
+RAY_MISSING = "the ray executor needs Ray, which is not installed: pip install 'cbnirl[ray]'"
 Job = tuple[str, bytes | str | Callable[..., Any], dict[str, Any]]
 OnOutcome = Callable[[str, dict[str, Any]], None]
 
@@ -89,11 +92,10 @@ def limit_threads(threads: int) -> None:
 
     A pool worker's libraries each start one thread per core by default, so ``workers``
     workers oversubscribe the machine ``workers``-fold and their OpenMP threads compete for
-    the cores (measured with ``benchmarks/bench_sweep_threads.py``: 5% on TO+Human plans with
-    2 workers on 2 cores; more where a worker's QPs are larger). The variables reach libraries
-    loaded later; torch's pool, which proxsuite's OpenMP shares, is set directly where torch is
-    already loaded (a spawned worker imports the parent's main module, and with it often
-    torch, before this runs).
+    the cores (``benchmarks/bench_sweep_threads.py`` measures the cost). The variables reach
+    libraries loaded later; torch's pool, which proxsuite's OpenMP shares, is set directly where
+    torch is already loaded (a spawned worker imports the parent's main module, and with it
+    often torch, before this runs).
     """
     for name in THREAD_VARIABLES:
         os.environ[name] = str(threads)
@@ -147,8 +149,7 @@ def run_ray(
     is used as it is. Ray is shut down only if this call started it. At most ``workers`` tasks
     (twice the cluster's CPUs if ``None``) are in flight, which keeps ``ray.wait`` cheap.
     """
-    import ray  # slow and heavy: only for sweeps that ask for it
-
+    ray = import_ray()
     started = not ray.is_initialized()
     if started and address:
         ray.init(address=address, logging_level=logging.WARNING)
@@ -178,16 +179,37 @@ def run_ray(
             ray.shutdown()
 
 
+def import_ray() -> ModuleType:
+    """Ray, imported here on first use (slow and heavy: only the sweeps that ask for it load it).
+
+    Raises
+    ------
+    UsageError
+        If Ray is not installed (it is cbnirl's ``ray`` extra).
+    """
+    try:
+        import ray
+    except ModuleNotFoundError as exc:
+        if exc.name != "ray":  # Ray is there, something it needs is not: Ray's own error
+            raise
+        raise UsageError(RAY_MISSING) from None
+    return ray
+
+
 def check_executor(executor: str, workers: int | None, ray_address: str | None) -> None:
-    """Check that the executor options go together.
+    """Check that the executor options go together, and that Ray is installed if asked for.
 
     Raises
     ------
     SweepError
         An unknown executor, ``workers`` not a positive integer, or a Ray address without Ray.
+    UsageError
+        The ray executor without Ray installed (found without importing it).
     """
     if executor not in EXECUTORS:
         raise SweepError(f"unknown executor {executor!r}: choose one of {', '.join(EXECUTORS)}")
+    if executor == "ray" and importlib.util.find_spec("ray") is None:
+        raise UsageError(RAY_MISSING)
     if workers is not None and (not isinstance(workers, int) or workers < 1):
         raise SweepError(f"workers must be a positive integer, got {workers!r}")
     if ray_address and executor != "ray":
@@ -225,6 +247,8 @@ def executor_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     ------
     SweepError
         If the options do not go together (a Ray address with the local executor).
+    UsageError
+        ``--executor ray`` without Ray installed.
     """
     kwargs = {"executor": args.executor, "workers": args.workers, "ray_address": args.ray_address}
     check_executor(**kwargs)

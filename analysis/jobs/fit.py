@@ -14,12 +14,12 @@ from cbnirl.inference.sampler.fit import FitConfig, fit
 from cbnirl.inference.tool_problem import prepare_pipe
 from cbnirl.models.qtables import precompute_qtables
 from cbnirl.models.variants import get_variant
-from cbnirl.sim.pipe.world import PipeWorld
-from cbnirl.sim.plane.worlds import World
+from cbnirl.sim.registry import World
+from cbnirl.sim.tool.world import ToolWorld
 
 
 def fit_world(
-    world: World | PipeWorld,
+    world: World,
     demo_path: np.ndarray | None,
     problem_cfg: ProblemConfig,
     fit_cfg: FitConfig,
@@ -27,12 +27,13 @@ def fit_world(
 ) -> Run:
     """Roadmap, projection, Q* tables of the variant's constraint family, then the sampler.
 
-    ``world`` is a 2D world or a pipe world (tool poses; ``problem_cfg`` then holds a
+    ``world`` is a 2D world or a tool-pose world (a pipe or pegboard world, a
+    :class:`~cbnirl.sim.tool.world.ToolWorld`; ``problem_cfg`` then holds a
     :class:`~cbnirl.sim.tool.roadmap.ToolRoadmapConfig`).
     """
     fit_cfg.validate()
     variant = get_variant(fit_cfg.method)
-    prepare_fn = prepare_pipe if world.kind == "pipe" else prepare
+    prepare_fn = prepare_pipe if isinstance(world, ToolWorld) else prepare
     prep = prepare_fn(world, demo_path, problem_cfg, progress=progress)
     t0 = time.perf_counter()
     qt = precompute_qtables(prep.problem, progress=progress, family=variant.family)

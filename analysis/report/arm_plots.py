@@ -2,9 +2,9 @@
 
 The counterparts of :func:`cbnirl.analysis.report.figures.world_figure` and
 :func:`cbnirl.analysis.report.world_plots.prediction_figure` for a
-:class:`~cbnirl.sim.pipe.world.PipeWorld`,
-whose states are 6-vector tool poses (:mod:`cbnirl.sim.tool.space`): the 3D panels draw the clamp
-centres (the first three columns); the axis direction shows only at the subgoals, as a short
+:class:`~cbnirl.sim.pipe.world.PipeWorld`, whose states are 6-vector tool poses
+(:mod:`cbnirl.sim.tool.space`): the 3D panels draw the clamp centres (the first three
+columns); the axis direction shows only at the subgoals, as a short
 arrow and the clamp ring about it. Every function returns a new
 :class:`matplotlib.figure.Figure` (no pyplot state: nothing to close).
 """

@@ -18,6 +18,7 @@ from scipy.stats import rankdata
 from cbnirl.analysis.report.world_plots import draw_world  # also selects the Agg backend
 from cbnirl.analysis.store.run import Run
 from cbnirl.inference.sampler.posterior import coassignment
+from cbnirl.sim.tool.world import ToolWorld
 
 TRACED = (("n_subgoals", "number of subgoals"), ("log_joint", "log joint"))
 
@@ -199,9 +200,10 @@ def _draw_subgoals(ax, run: Run) -> None:
 def world_figure(run: Run) -> Figure:
     """Walls, demonstration, projection by mode partition, numbered subgoals, constraint bands.
 
-    A pipe run gets its 3D counterpart, :func:`cbnirl.analysis.report.arm_plots.pipe_world_figure`.
+    A tool-pose run (pipe or pegboard) gets its 3D counterpart,
+    :func:`cbnirl.analysis.report.arm_plots.pipe_world_figure`.
     """
-    if run.world.kind == "pipe":
+    if isinstance(run.world, ToolWorld):
         # Imported here: arm_plots imports this module (part_color).
         from cbnirl.analysis.report.arm_plots import pipe_world_figure
 

@@ -2,16 +2,16 @@
 
 Every Table 1 row that replays or searches a roadmap (TO+CBN-IRL and TO+BN-IRL at both etas,
 and Dijkstra) builds pose ``k``'s roadmap from the same world and settings, seeded
-``seed + k``: the same roadmap five times, about 0.38 s each against 2 ms to read one back
-(``benchmarks/bench_roadmap_cache.py``: some 600 task-seconds of the table). With a cache
-folder the first plan that needs a roadmap writes it there and the others read it back, bit for
-bit the same arrays (:func:`save_roadmap` keeps every dtype), so the plans do not change.
+``seed + k``: the same roadmap five times, and reading one back is far cheaper than building it
+(``benchmarks/bench_roadmap_cache.py``). With a cache folder the first plan that needs a
+roadmap writes it there and the others read it back, bit for bit the same arrays
+(:func:`save_roadmap` keeps every dtype), so the plans do not change.
 
 A file is named by the SHA-256 of the world (its JSON form and the start's bytes), the roadmap
 settings and the code that builds it: every file of the ``cbnirl.sim`` package (sources and
 assets), so a roadmap written by other code is never read back. Files are written atomically;
-two workers that build the same roadmap at once write the same bytes. About 0.7 MB a roadmap of
-5000 states (Table 1: 400 of them).
+two workers that build the same roadmap at once write the same bytes. A roadmap of 5000 states
+takes about 0.7 MB (Table 1 writes 400 of them).
 """
 
 from __future__ import annotations

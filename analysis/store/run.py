@@ -18,10 +18,13 @@ from cbnirl.inference.sampler.fit import FitConfig, FitResult
 from cbnirl.inference.sampler.posterior import derived, posterior_mode
 from cbnirl.models.layout import ConstraintLayout
 from cbnirl.models.problem import Problem
-from cbnirl.sim.pipe.world import PipeWorld, pipe_world_from_dict
-from cbnirl.sim.plane.worlds import World, world_from_dict
+from cbnirl.sim.registry import World, world_from_dict
 
 FORMAT = "cbnirl-run/1"
+# posterior.nc's encoding of every numeric data variable (docs/architecture.md, "File formats"):
+# zlib after the byte shuffle: lossless, so the file reads back to the same numbers, and the draws
+# (small integers in int32) shrink to a fraction of their size.
+COMPRESSION = {"zlib": True, "complevel": 4, "shuffle": True}
 PROBLEM_DIMS = {
     "states": ["state", "xy"],
     "neighbors": ["state", "action"],
@@ -44,7 +47,7 @@ PROBLEM_DIMS = {
 class Run:
     """Everything a report needs: the world, the problem, the posterior and the settings."""
 
-    world: World | PipeWorld
+    world: World  # of any kind (cbnirl.sim.registry)
     problem: Problem
     demo_path: np.ndarray  # (T, 2) continuous demonstration
     visited: np.ndarray  # (N + 1,) projected state path
@@ -143,6 +146,17 @@ def run_tree(run: Run) -> xr.DataTree:
     return to_datatree(run.result, _constant(run), {"actions": p.obs_actions}, PROBLEM_DIMS, attrs)
 
 
+def netcdf_encoding(tree: xr.DataTree) -> dict[str, dict[str, dict[str, Any]]]:
+    """The ``encoding`` of ``tree.to_netcdf``: :data:`COMPRESSION` on every numeric, non-scalar
+    data variable of every group (HDF5 filters do not apply to scalars or strings)."""
+    out = {}
+    for node in tree.subtree:
+        names = [k for k, v in node.data_vars.items() if v.ndim > 0 and v.dtype.kind in "biuf"]
+        if names:
+            out[node.path] = {name: dict(COMPRESSION) for name in names}
+    return out
+
+
 def save_run(run: Run, out: str | Path, force: bool = False, report=None) -> Path:
     """Write the run directory as a whole (a temporary folder renamed into place).
 
@@ -151,7 +165,10 @@ def save_run(run: Run, out: str | Path, force: bool = False, report=None) -> Pat
     tree = run_tree(run)
     with atomic_dir(out, force=force) as tmp:
         atomic_write_json(tmp / "config.json", {**run.config, "provenance": run.provenance})
-        atomic_write(tmp / "posterior.nc", lambda path: tree.to_netcdf(path, engine="h5netcdf"))
+        atomic_write(
+            tmp / "posterior.nc",
+            lambda path: tree.to_netcdf(path, engine="h5netcdf", encoding=netcdf_encoding(tree)),
+        )
         atomic_write_json(tmp / "mode.json", mode_dict(run))
         atomic_write_json(tmp / "metrics.json", metrics_dict(run, tree))
         if report is not None:
@@ -159,10 +176,9 @@ def save_run(run: Run, out: str | Path, force: bool = False, report=None) -> Pat
     return Path(out)
 
 
-def world_from_config(data: dict[str, Any]) -> World | PipeWorld:
-    """The world of a run's config: a 2D world or a pipe world."""
-    if isinstance(data, dict) and data.get("type") == "pipe":
-        return pipe_world_from_dict(data, "run config")
+def world_from_config(data: dict[str, Any]) -> World:
+    """The world of a run's config (its ``to_dict``), of whichever kind its ``"type"`` names:
+    2D, pipe or pegboard (:func:`cbnirl.sim.registry.world_from_dict`)."""
     return world_from_dict(data, "run config")
 
 

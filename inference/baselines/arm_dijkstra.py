@@ -11,7 +11,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from cbnirl.inference.planning.plan import TaskPlan, _at_far_end, dense_path, is_threaded
+from cbnirl.inference.planning import TaskPlan, at_far_end, dense_path, is_threaded
 from cbnirl.sim.arm.ik import home_posture, track_poses
 from cbnirl.sim.arm.kinematics import ArmKinematics
 from cbnirl.sim.arm.scene import ArmScene
@@ -84,7 +84,7 @@ def plan_dijkstra(
     reason = "" if ok.all() else f"inverse kinematics lost the path at pose {int(np.argmin(ok))}"
     if not reason and any(scene.in_collision(c) for c in dense_path(q)):
         reason = "the arm path collides (dense check)"
-    reached = _at_far_end(scene, world, q[-1], FAR_END_TOLERANCE)
+    reached = at_far_end(scene, world, q[-1], FAR_END_TOLERANCE)
     threaded = is_threaded(kin, world, q, FAR_END_TOLERANCE[0])
     if not reason and not reached:
         reason = "the path ends short of the far end"

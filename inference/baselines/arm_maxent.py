@@ -10,7 +10,7 @@ its roadmap's neighbour table and state features (the tool features
 demonstration (``run.visited``). Nothing needs rebuilding: the run's problem holds the roadmap.
 The reward is ``r(f) = w . (f - mean) / scale + bias`` (:class:`ToolReward`).
 
-Plan. :func:`plan_maxent` is TO + Human (:func:`cbnirl.inference.planning.plan.plan_far_end`: one
+Plan. :func:`plan_maxent` is TO + Human (:func:`cbnirl.inference.planning.plan_far_end`: one
 leg from ``q0`` to the far end, aligned, with clearance from pipe and table, the same number of
 waypoints, one initial guess: TrajOpt's straight line in joint space) plus the cost
 
@@ -22,17 +22,11 @@ and is left out; so is the binary collision feature, which has no gradient (coll
 optimiser's own clearance constraint). The features of a new world are measured on its pipe and
 from its start, as the reward was learned.
 
-Weight. :data:`MAXENT_WEIGHT` = 0.3. The fitted reward (straight pipe, default start) is
-dominated by the relative orientation: -2.7 per standard deviation, about -10 per radian; the
-other features weigh less than 3.5 per unit of features that move by fractions of a unit. At
-0.3, a clamp 0.3 rad off the pipe direction on average costs about 0.9, the order of the
-displacement cost of a leg (0.2 to 2 rad^2 at L = 8), so the reward shapes the path without
-the penalty weights having to outgrow it. Measured on 4 straight-pipe starts
-(``sample_initial_poses(seed=2)``, not the evaluation's): the mean angle to the pipe along the
-path went from 0.48-0.83 rad (weight 0) to 0.12-0.45 (0.3) at 1.6-2.2 times the displacement
-cost; at 1 it fell no further (0.13-0.40) for up to twice the displacement again. From 8
-other starts per pipe (seed 1), the straight pipe succeeded 1, 2, 2, 3 and 4 times for the
-weights 0, 0.03, 0.1, 0.3 and 1, the bent pipes never at any weight; at 1, one plan took 109 s.
+Weight. :data:`MAXENT_WEIGHT` = 0.3. The fitted reward is dominated by the relative orientation
+(about -10 per radian); the other features weigh less and move by fractions of a unit. At 0.3,
+a clamp 0.3 rad off the pipe direction on average costs about 0.9, the order of a leg's
+displacement cost (0.2 to 2 rad^2 at L = 8), so the reward shapes the path without the penalty
+weights having to outgrow it; larger weights turn the clamp no further and lengthen the path.
 """
 
 from __future__ import annotations
@@ -43,7 +37,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from cbnirl.inference.baselines.maxent import MaxEntConfig, fit_maxent
-from cbnirl.inference.planning.plan import (
+from cbnirl.inference.planning import (
     LegSpec,
     PlanConfig,
     TaskPlan,
@@ -52,9 +46,9 @@ from cbnirl.inference.planning.plan import (
 )
 from cbnirl.sim.arm.kinematics import ArmKinematics
 from cbnirl.sim.arm.scene import ArmScene
-from cbnirl.sim.pipe.tube import PIPE_FEATURES
 from cbnirl.sim.pipe.world import PipeWorld
 from cbnirl.sim.sqp.solver import FeatureCost
+from cbnirl.sim.tool.centerline import PIPE_FEATURES
 
 MAXENT_WEIGHT = 0.3  # lam: per unit of mean reward over the waypoints (module docstring)
 REWARD_FORMAT = "cbnirl-tool-reward/1"
@@ -158,8 +152,7 @@ def fit_tool_maxent(run: Any, config: MaxEntConfig | None = None) -> ToolReward:
         A loaded run (:func:`cbnirl.analysis.store.run.load_run`; anything with its ``problem`` and
         ``visited``). Not a directory: loading runs is the analysis layer's, above this one.
     config : MaxEntConfig, optional
-        Fit settings (default: those of the 2D baselines; 400 Adam steps, about 12 s on the
-        5000-state roadmap).
+        Fit settings (default: those of the 2D baselines, 400 Adam steps).
 
     Returns
     -------

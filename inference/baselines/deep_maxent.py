@@ -1,9 +1,8 @@
 """Deep MaxEnt IRL baseline (Wulfmeier et al. 2015) from one demonstration on a roadmap.
 
 The reward is an MLP ``r = f_theta(phi)`` of the (standardised) state features, trained with
-Adam (optax) on the MaxEnt log-likelihood of :mod:`cbnirl.inference.baselines.maxent`, whose set-up
-it
-shares: the state-reward gradient ``mu_D - E[mu]`` is back-propagated through the network
+Adam (optax) on the MaxEnt log-likelihood of :mod:`cbnirl.inference.baselines.maxent`, whose
+set-up it shares: the state-reward gradient ``mu_D - E[mu]`` is back-propagated through the network
 (``jax.vjp``), with L2 weight decay on its weights. Public names are re-exported by
 :mod:`cbnirl.inference.baselines`.
 """

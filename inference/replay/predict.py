@@ -1,4 +1,4 @@
-"""Replaying a learned task in a new world (DESIGN.md, "Prediction in a new world").
+"""Replaying a learned task in a new world (docs/architecture.md, "Prediction in a new world").
 
 For each partition in turn: map its subgoal to the reachable roadmap state whose features are
 nearest the learned subgoal's, inside the partition's constraint band; solve Q* for that

@@ -80,13 +80,12 @@ def own_legs(problem: Problem, mode: Mode, stretch: bool = False) -> list[Replay
 
     For the arm's trajectory optimisation: a partition's band (the co-axial one of the clamp
     task, say) holds on the observations it owns, even where they are a minority of a stretch,
-    and the planner enters a band before holding it (:mod:`cbnirl.inference.planning.plan`).
+    and the planner enters a band before holding it (:mod:`cbnirl.inference.planning.legs`).
 
     Why ``stretch``: partitions interleave, and an unconstrained partition may own a subgoal far
-    along the demonstration while a banded one owns most of the way there (measured at alpha
-    1000, eta 1e-3: an unconstrained subgoal 82% along the pipe, the co-axial partition holding
-    the stretch before it). Its own rule replays that stretch as a free leg, which leaves the
-    band's work (following a bend) to the trajectory optimiser alone.
+    along the demonstration while a banded one (the co-axial one, say) owns most of the way
+    there. Rule ``"own"`` replays that stretch as a free leg, which leaves the band's work
+    (following a bend) to the trajectory optimiser alone.
     """
     pos = subgoal_positions(problem)
     rows = np.asarray([row for _, row in mode.partitions])
@@ -177,9 +176,9 @@ def _entry(problem: Problem, part: LearnedPartition, stretch: np.ndarray, member
     ``members`` inside it; None if neither is.
 
     Why the stretch first: a partition may own observations scattered over the demonstration
-    (at large eta, measured: a co-axial partition whose first own observation lay 60% along a
-    pipe the demonstration had entered at 0%); its first member in the band is then far past
-    where the band began, and the unconstrained entry leg would have to do the band's work.
+    (at large eta especially); its first member in the band can then lie far past where the
+    demonstration entered the band, and the unconstrained entry leg would have to do the band's
+    work.
     """
     obs = np.asarray(problem.obs_states)
     for picks in (np.sort(stretch), np.sort(members)):
@@ -213,12 +212,11 @@ def held_bands(
     demonstration held all along ``stretch`` (the observations of its way), added with that
     band's mean and zeta, centred where the stretch was (rule ``"own+held"``).
 
-    Why: at large eta the mode splits one co-axial band into partitions that each keep one of its
-    features (measured, alpha 1000, eta 10: ``centre_alignment`` alone to 60% of the straight
-    pipe, then ``relative_orientation`` alone). The demonstration held both all along; replayed
-    one at a time, the centred ring tilts 0.6 rad in a bend, and the next leg starts outside its
-    orientation band (bend180: 25 of 32 failures there). The bands added are the model's own,
-    and the demonstration is the proof that the subgoal can be reached inside them.
+    Why: at large eta the mode can split one co-axial band into partitions that each keep one of
+    its features (``centre_alignment`` alone, then ``relative_orientation`` alone), although the
+    demonstration held both all along. Replayed one at a time, the centred ring tilts in a bend
+    and the next leg starts outside its orientation band. The bands added are the model's own,
+    and the demonstration shows that the subgoal can be reached inside them.
 
     ``exclude``: feature names never added (the arm's ``collision``, which the planner holds
     as its clearance anyway).
@@ -256,12 +254,7 @@ def task_from_mode(
     rule: str = "majority",
     exclude: tuple[str, ...] = (),
 ) -> LearnedTask:
-    """The posterior mode as a :class:`LearnedTask`, one partition per leg of
-    :func:`replay_legs` (``rule="majority"``, the default) or :func:`own_legs` (``"own"``;
-    ``"own+stretch"``, its stretch variant; ``"own+held"``, that with :func:`held_bands` added
-    to every leg, ``exclude`` passed on). ``"own+entry"``, ``"own+stretch"`` and ``"own+held"``
-    put an unconstrained entry leg before a band the previous leg ends outside of
-    (:func:`_entry`).
+    """The posterior mode as a :class:`LearnedTask`, one partition per leg.
 
     Parameters
     ----------
@@ -271,6 +264,14 @@ def task_from_mode(
         Maps Q-table rows to active features and grid points.
     mode : Mode
         The posterior mode; ``mode.partitions`` holds (subgoal index, constraint row) pairs.
+    rule : str
+        One of :data:`LEG_RULES`: ``"majority"`` (legs of :func:`replay_legs`), ``"own"`` (legs
+        of :func:`own_legs`), ``"own+stretch"`` (its stretch variant), ``"own+held"`` (that with
+        :func:`held_bands` added to every leg). ``"own+entry"``, ``"own+stretch"`` and
+        ``"own+held"`` put an unconstrained entry leg before a band the previous leg ends
+        outside of (:func:`_entry`).
+    exclude : tuple of str
+        Feature names :func:`held_bands` never adds.
 
     Returns
     -------

@@ -30,9 +30,9 @@ def _prior_latent(model, key: jax.Array, data: ModelData, hyper: Hyper) -> dict:
     return {k: trace[k]["value"] for k in LATENT_SITES if k in trace}
 
 
-# Compiled once per process and problem size (module level: repeated fits reuse it), and called
-# once per chain: run eagerly, the model's prior draw retraces its scan for every chain (about
-# 0.6 s each); vmapped over the chains it takes twice as long to compile as one chain does.
+# Jitted at module level, so repeated fits of one problem size reuse the compiled draw, and called
+# once per chain: run eagerly, the model's prior draw would retrace its scan for every chain, and
+# vmapped over the chains it compiles more slowly than for one chain.
 @partial(jax.jit, static_argnames=("model", "hyper", "cfg"))
 def _prior_state(key, data: ModelData, loglik, model, hyper: Hyper, cfg) -> GibbsState:
     k_init, k_run = jax.random.split(key)

@@ -1,4 +1,5 @@
-"""Label-invariant posterior summaries and the posterior mode (DESIGN.md, "Posterior summaries")."""
+"""Label-invariant posterior summaries and the posterior mode (docs/architecture.md, "Posterior
+summaries")."""
 
 from __future__ import annotations
 

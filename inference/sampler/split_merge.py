@@ -3,9 +3,9 @@
 
 Single-site Gibbs moves one observation at a time, so two subtasks merged into one partition
 separate only by passing through states where part of the demonstration sits in the wrong
-partition: with the arm's sharp likelihood (alpha = 1000) that can take thousands of sweeps
-(measured: one of four chains of the eta 1e-3 Table 1 fit sat at 3 subgoals for 1930 draws,
-R-hat 2.4). A split-merge move proposes the whole separation, or the whole merge, at once.
+partition: with the arm's sharp likelihood (alpha = 1000) that can take thousands of sweeps, and
+chains stuck at different subgoal counts do not mix. A split-merge move proposes the whole
+separation, or the whole merge, at once.
 
 The move is the sequentially allocated merge-split sampler (Dahl 2003, "An improved merge-split
 sampler for conjugate Dirichlet process mixture models"), a Metropolis-Hastings move on the
@@ -30,20 +30,18 @@ offers split-merge moves for a custom NumPyro model.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 
+from cbnirl.inference.sampler.state import GibbsConfig, SweepArrays
 from cbnirl.models.partitions import log_eppf, log_labelling
-
-if TYPE_CHECKING:  # gibbs imports this module: its types only for the annotations
-    from cbnirl.inference.sampler.gibbs import GibbsConfig, SweepArrays
 
 
 def cell_log_prior(arrays: SweepArrays, cfg: GibbsConfig) -> jnp.ndarray:
     """``log p(cell)`` of every cell ``row * G + g`` of a slot's parameters, ``(C * G,)``: the
-    rows' prior (:func:`~cbnirl.inference.sampler.gibbs._row_prior_cdf`) times a uniform subgoal."""
+    rows' prior (:func:`~cbnirl.inference.sampler.state.row_prior_cdf`) times a uniform subgoal."""
     cdf = arrays.row_cdf
     p_row = jnp.diff(cdf, prepend=0.0) / cdf[-1]
     log_row = jnp.log(jnp.maximum(p_row, 0.0))  # rows no (pattern, m) reaches: -inf

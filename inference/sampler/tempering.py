@@ -96,13 +96,10 @@ def tempered_step(
     own target invariant with or without them, so the tempered chain is exact either way.
 
     Why fewer: under ``vmap`` the moves' sequential allocation costs every replica in full,
-    while the single-site sweep costs about what one replica's does (on the arm, 1 chain x 700
-    sweeps: the move added 5.5 s with one replica, 10.8 s with two, 15.8 s with four). Why all
-    by default: moves on the flat replicas reach the posterior through the swaps. Table 1's
-    eta 1e-3 fit on the arm (4 chains x 3000, powers 1, 0.5, 0.25, 0.1) took 158 s with the
-    moves on replica 0 only against 320 s, but its worst observation's subgoal had R-hat 1.85
-    (bulk ESS 8) against 1.011; with them on two replicas, 1.79. At eta 10 one replica was
-    enough (R-hat 1.003 either way).
+    while the single-site sweep costs about what one replica's does, so the moves' cost grows
+    with the number of replicas that make them. Why all by default: moves on the flat replicas
+    reach the posterior through the swaps, and with the moves on the coldest replica only the
+    eta 1e-3 arm fit of Table 1 does not mix.
     """
     reps = state.replicas
     halves = jax.vmap(lambda s, b: block_z_step(s, arrays, cfg, None, b))(reps, betas)

@@ -1,9 +1,5 @@
-"""Dynamics and inputs of the MaxEnt passes (re-exported by :mod:`cbnirl.models.maxent`).
-
-Transitions are either a roadmap graph (``neighbors[s, a]`` is the deterministic successor;
-padded self-loop slots are not actions unless kept) or a dense ``(S, A, S')`` tensor. Besides
-them this module builds the other inputs of :mod:`cbnirl.models.maxent.passes` and
-:mod:`cbnirl.models.maxent`: the terminal mask and a demonstration's visit counts ``mu_D``.
+"""Inputs of the MaxEnt passes (re-exported by :mod:`cbnirl.models.maxent`): the dynamics (a
+roadmap graph or a dense tensor), the terminal mask and a demonstration's visit counts ``mu_D``.
 """
 
 from __future__ import annotations

@@ -1,9 +1,8 @@
 """Backward and forward passes of MaxEnt IRL (Ziebart et al. 2008, Algorithm 1) in log space.
 
 The recursions, the terminal conventions and the gradient the passes feed are described in
-:mod:`cbnirl.models.maxent`, which re-exports everything public here. The passes take the
-dynamics of :mod:`cbnirl.models.maxent.graph`; they are jitted, pure and follow the dtype of
-``reward`` (float32 unless 64-bit mode is on, e.g. inside ``jax.enable_x64(True)``).
+:mod:`cbnirl.models.maxent`, which re-exports everything public here; the dynamics come from
+:mod:`cbnirl.models.maxent.graph`.
 """
 
 from __future__ import annotations

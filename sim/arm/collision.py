@@ -13,8 +13,8 @@ translational Jacobian of the point fixed to geom i's body (from ``mj_jacBody``)
 ``J = 0``.
 
 The copy has MuJoCo's midphase off: its bounding-volume tree is built at compile time without
-the margins set here, and culls pairs closer than the margin (checked: with it on, 3 of the 17
-tool geoms 2 cm from the pipe went missing). With ~25 geoms the midphase saves nothing.
+the margins set here, and culls pairs closer than the margin. With ~25 geoms the midphase saves
+nothing anyway.
 """
 
 from __future__ import annotations
@@ -139,9 +139,9 @@ class CollisionDistance:
         pairs, self pairs). Returns their rows and ``clearance - distance`` of each: the rows
         of :meth:`query` an SQP keeps, found without building the rest.
 
-        Why: at the SQP's cutoff MuJoCo reports ~280 contacts (a bent pipe's capsules against
-        the ring's), of which the SQP keeps 4 pairs; building every row and gradient was most
-        of a query's cost. Ties break as in :meth:`query` (distance, then contact order).
+        At the SQP's cutoff MuJoCo reports hundreds of contacts (a bent pipe's capsules against
+        the ring's), of which the SQP keeps a few pairs, so only those get rows and gradients.
+        Ties break as in :meth:`query` (distance, then contact order).
         """
         dist, geoms = self._collide(q, gradient)
         env = self.static[geoms[:, 0]] | self.static[geoms[:, 1]]
@@ -209,7 +209,7 @@ class CollisionDistance:
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise ``a x b`` for ``(n, 3)`` arrays (np.cross costs ~40 us of overhead a call)."""
+    """Row-wise ``a x b`` for ``(n, 3)`` arrays (np.cross has a large per-call overhead)."""
     return np.stack(
         [
             a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],

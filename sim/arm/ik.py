@@ -16,6 +16,10 @@ it, and the links can end up in the table or the pipe though the clamp is clear.
 configuration in the null space of the task Jacobian (invisible to the clamp's pose to first
 order), so the roll is chosen, not left to drift; :func:`home_posture` gives an elbow-up,
 tool-down posture for a ring axis.
+
+The clamp's pose, its errors, postures and random configurations are in
+:mod:`cbnirl.sim.arm.tool_pose` and re-exported here; the settings below are also read by the
+one-target numpy solver (:mod:`cbnirl.sim.arm.ik_single`).
 """
 
 from __future__ import annotations
@@ -26,8 +30,40 @@ import numpy as np
 import torch
 
 from cbnirl.sim.arm.kinematics import ArmKinematics
-from cbnirl.sim.arm.scene import CLAMP_MOUNT, HOME_Q
-from cbnirl.sim.arm.ur5e import PERIODIC_JOINTS, UR5E_LIMITS
+from cbnirl.sim.arm.scene import CLAMP_MOUNT
+from cbnirl.sim.arm.tool_pose import (
+    JOINT_LOWER,
+    JOINT_UPPER,
+    as_batch,
+    axis_angle,
+    axis_error,
+    clip_norm,
+    home_posture,
+    perpendicular,
+    posture_distance,
+    posture_error,
+    random_configurations,
+    random_q,
+    tool_forward,
+    tool_jacobian,
+)
+
+__all__ = [
+    "DAMPING",
+    "MAX_STEP",
+    "PATIENCE",
+    "POSTURE_FADE",
+    "POSTURE_GAIN",
+    "POSTURE_MAX_STEP",
+    "IKResult",
+    "home_posture",
+    "posture_distance",
+    "random_configurations",
+    "solve_ik",
+    "tool_forward",
+    "tool_jacobian",
+    "track_poses",
+]
 
 DAMPING = 1e-4  # lambda, in (m or rad)^2: small, the error is clipped instead (MAX_STEP)
 MAX_STEP = (0.1, 0.5)  # largest position (m) and angle (rad) error one step aims at
@@ -37,9 +73,6 @@ POSTURE_MAX_STEP = 0.2  # rad: the largest null-space posture move of one step
 # Task errors (m, rad) at which the posture move has its full gain; below, it shrinks in
 # proportion (see _null_space_step).
 POSTURE_FADE = (0.1, 0.5)
-_LOWER = torch.tensor([lo for lo, _ in UR5E_LIMITS], dtype=torch.float64)
-_UPPER = torch.tensor([hi for _, hi in UR5E_LIMITS], dtype=torch.float64)
-_WRAP = torch.tensor(PERIODIC_JOINTS)  # joints turning more than a full turn: posture mod 2 pi
 
 
 class IKResult(NamedTuple):
@@ -50,94 +83,6 @@ class IKResult(NamedTuple):
     position_error: np.ndarray  # (B,) m
     angle_error: np.ndarray  # (B,) rad, between u and the target axis (sign matters)
     iterations: np.ndarray  # (B,) int, over all attempts
-
-
-def _as_batch(x: np.ndarray | torch.Tensor, width: int) -> torch.Tensor:
-    return torch.as_tensor(np.asarray(x, dtype=float), dtype=torch.float64).reshape(-1, width)
-
-
-def tool_forward(kin: ArmKinematics, q: np.ndarray | torch.Tensor) -> tuple[torch.Tensor, ...]:
-    """Clamp centres and ring axes at joint angles ``q (B, 6)``.
-
-    Returns
-    -------
-    p : tensor (B, 3)
-        Clamp centres, base frame.
-    u : tensor (B, 3)
-        Ring axes (unit), base frame.
-    """
-    pose = kin.forward(q) @ torch.as_tensor(CLAMP_MOUNT, dtype=torch.float64)
-    return pose[:, :3, 3], pose[:, :3, 2]
-
-
-def tool_jacobian(kin: ArmKinematics, q: np.ndarray | torch.Tensor) -> torch.Tensor:
-    """Geometric Jacobians ``(B, 6, 6)`` of the clamp: rows (velocity of the clamp centre,
-    angular velocity), base frame."""
-    return kin.tool_jacobian(q, CLAMP_MOUNT)[0]
-
-
-def _angle(u: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    cross = torch.linalg.norm(torch.cross(u, target, dim=1), dim=1)
-    return torch.atan2(cross, (u * target).sum(dim=1))
-
-
-def _perpendicular(u: torch.Tensor) -> torch.Tensor:
-    """Unit vectors normal to each ``u (B, 3)``."""
-    other = torch.zeros_like(u)
-    other[torch.arange(len(u)), torch.argmin(u.abs(), dim=1)] = 1.0
-    v = torch.cross(u, other, dim=1)
-    return v / torch.linalg.norm(v, dim=1, keepdim=True)
-
-
-def _axis_error(u: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """Rotation vector (B, 3) normal to u taking u onto the target (angle times axis)."""
-    cross = torch.cross(u, target, dim=1)
-    norm = torch.linalg.norm(cross, dim=1, keepdim=True)
-    # Opposite axes: the cross product vanishes, but any axis normal to u turns u around.
-    axis = torch.where(norm > 1e-9, cross / norm.clamp_min(1e-300), _perpendicular(u))
-    return _angle(u, target)[:, None] * axis
-
-
-def _clip_norm(e: torch.Tensor, limit: float) -> torch.Tensor:
-    norm = torch.linalg.norm(e, dim=1, keepdim=True)
-    return e * (limit / norm.clamp_min(limit))
-
-
-def _posture_error(q: torch.Tensor, posture: torch.Tensor) -> torch.Tensor:
-    """``posture - q`` (B, 6), the nearest equivalent angle on joints that turn a full turn
-    (``q`` and ``q + 2 pi`` are the same arm there; without the wrap a pull across a whole turn
-    would be asked for)."""
-    diff = posture - q
-    wrapped = torch.remainder(diff + np.pi, 2 * np.pi) - np.pi
-    return torch.where(_WRAP, wrapped, diff)
-
-
-def posture_distance(q: np.ndarray, posture: np.ndarray) -> np.ndarray:
-    """Joint-space distances ``(B,)`` (rad) from ``q (B, 6)`` to ``posture (6,)`` or ``(B, 6)``,
-    modulo 2 pi on joints that turn a full turn: what the posture term of :func:`solve_ik`
-    lowers."""
-    q, posture = _as_batch(q, 6), _as_batch(posture, 6)
-    return torch.linalg.norm(_posture_error(q, posture), dim=1).numpy()
-
-
-def home_posture(kin: ArmKinematics, u: np.ndarray) -> np.ndarray:
-    """Home postures ``(B, 6)`` for clamp axes ``u (B, 3)``: :data:`~cbnirl.sim.arm.scene.HOME_Q`
-    with the last joint turned so that the ring axis there points along ``u``'s horizontal part.
-
-    At HOME_Q the tool points down (the handle stands above the ring, the arm above both) and
-    the ring axis is horizontal, along -y; the last joint turns it about the vertical tool axis.
-    The built-in pipes run along +y from their openings, so a pull towards HOME_Q itself would
-    pull the wrist to turn the ring over; turned to ``u``'s azimuth, the posture keeps the
-    handle up whichever way the ring faces. For a vertical ``u`` (no azimuth) it is HOME_Q.
-    """
-    u = np.asarray(u, float).reshape(-1, 3)
-    u_home = tool_forward(kin, HOME_Q[None])[1].numpy()[0]
-    # A turn of q6 by theta turns the ring axis by -theta about z (the tool axis points down).
-    turn = np.arctan2(u_home[1], u_home[0]) - np.arctan2(u[:, 1], u[:, 0])
-    turn = np.where(np.hypot(u[:, 0], u[:, 1]) > 1e-9, turn, 0.0)
-    out = np.tile(HOME_Q, (len(u), 1))
-    out[:, 5] = np.remainder(HOME_Q[5] + turn + np.pi, 2 * np.pi) - np.pi
-    return out
 
 
 def _null_space_step(
@@ -160,20 +105,20 @@ def _null_space_step(
 
     Why the fade: a null-space move changes the pose at second order (the self-motion is
     curved), so a move of constant gain holds the task error near ``c |move|^2``, above a tight
-    tolerance for dozens of steps (measured: attempts stalled at 1e-5 m to 4e-5 m, and a pose
-    tracked from the previous one moved its joints by 1 to 2 rad in the null space). Scaled by
-    the task error, the move goes with the clamp's motion (a tracked pose drifts in proportion
-    to the step to it, whatever the spacing of the path) and vanishes at the target, where the
-    steps are plain DLS again; a start already at the target stays where it is.
+    tolerance for dozens of steps, and a pose tracked from the previous one swings its joints
+    far along the self-motion. Scaled by the task error, the move goes with the clamp's motion
+    (a tracked pose drifts in proportion to the step to it, whatever the spacing of the path)
+    and vanishes at the target, where the steps are plain DLS again; a start already at the
+    target stays where it is.
     """
-    a = _perpendicular(axis)
+    a = perpendicular(axis)
     b = torch.cross(axis, a, dim=1)
     basis = torch.stack([a, b], dim=1)  # (B, 2, 3)
     j5 = torch.cat([jac[:, :3], basis @ jac[:, 3:]], dim=1)  # (B, 5, 6)
     eye = torch.eye(6, dtype=q.dtype)
     null = eye - torch.linalg.pinv(j5) @ j5
-    move = (gain * fade)[:, None] * _posture_error(q, posture)
-    return _clip_norm((null @ move[:, :, None])[:, :, 0], POSTURE_MAX_STEP)
+    move = (gain * fade)[:, None] * posture_error(q, posture)
+    return clip_norm((null @ move[:, :, None])[:, :, 0], POSTURE_MAX_STEP)
 
 
 def _dls_step(
@@ -189,18 +134,18 @@ def _dls_step(
     given): the new q and the errors (position, angle) before it."""
     jac, pose = kin.tool_jacobian(q, CLAMP_MOUNT)
     here, axis = pose[:, :3, 3], pose[:, :3, 2]
-    e_pos, e_ang = p - here, _axis_error(axis, u)
-    error = torch.cat([_clip_norm(e_pos, MAX_STEP[0]), _clip_norm(e_ang, MAX_STEP[1])], dim=1)
+    e_pos, e_ang = p - here, axis_error(axis, u)
+    error = torch.cat([clip_norm(e_pos, MAX_STEP[0]), clip_norm(e_ang, MAX_STEP[1])], dim=1)
     # Angular rows projected normal to u: the roll about u is left free.
     proj = torch.eye(3, dtype=q.dtype) - axis[:, :, None] * axis[:, None, :]
     task = torch.cat([jac[:, :3], proj @ jac[:, 3:]], dim=1)
     gram = task @ task.transpose(1, 2) + damping * torch.eye(6, dtype=q.dtype)
     dq = (task.transpose(1, 2) @ torch.linalg.solve(gram, error[:, :, None]))[:, :, 0]
-    pos_err, ang_err = torch.linalg.norm(e_pos, dim=1), _angle(axis, u)
+    pos_err, ang_err = torch.linalg.norm(e_pos, dim=1), axis_angle(axis, u)
     if posture is not None:
         fade = torch.clamp(pos_err / POSTURE_FADE[0] + ang_err / POSTURE_FADE[1], max=1.0)
         dq = dq + _null_space_step(jac, axis, q, posture, gain, fade)
-    q_new = torch.clamp(q + dq, _LOWER, _UPPER)
+    q_new = torch.clamp(q + dq, JOINT_LOWER, JOINT_UPPER)
     return q_new, pos_err, ang_err
 
 
@@ -282,19 +227,6 @@ def _attempt_with_posture(
     return q, e_pos, e_ang, iterations
 
 
-def random_configurations(rng: np.random.Generator, n: int) -> np.ndarray:
-    """``n`` random joint configurations ``(n, 6)`` within the limits, as IK restarts draw them
-    (uniform in +-pi on the joints that turn further)."""
-    return _random_q(rng, n).numpy()
-
-
-def _random_q(rng: np.random.Generator, n: int) -> torch.Tensor:
-    # Joints that turn +-2 pi repeat themselves: drawing in +-pi covers every pose.
-    lo = np.maximum(_LOWER.numpy(), -np.pi)
-    hi = np.minimum(_UPPER.numpy(), np.pi)
-    return torch.as_tensor(rng.uniform(lo, hi, (n, 6)), dtype=torch.float64)
-
-
 def solve_ik(
     kin: ArmKinematics,
     p: np.ndarray,
@@ -353,14 +285,14 @@ def solve_ik(
         The best configuration of each target and its errors; ``success`` is True only where
         both errors are within tolerance.
     """
-    p, u = _as_batch(p, 3), _as_batch(u, 3)
+    p, u = as_batch(p, 3), as_batch(u, 3)
     u = u / torch.linalg.norm(u, dim=1, keepdim=True)
     n = max(len(p), len(u))
     p, u = p.expand(n, 3), u.expand(n, 3)
-    q = torch.clamp(_as_batch(q0, 6).expand(n, 6).clone(), _LOWER, _UPPER)
+    q = torch.clamp(as_batch(q0, 6).expand(n, 6).clone(), JOINT_LOWER, JOINT_UPPER)
     rng = np.random.default_rng(0) if rng is None else rng
     tol = (tol_pos, tol_ang)
-    pull = None if posture is None else _as_batch(posture, 6).expand(n, 6)
+    pull = None if posture is None else as_batch(posture, 6).expand(n, 6)
     q, e_pos, e_ang, iterations = _attempt_with_posture(
         kin, p, u, q, max_iter, damping, tol, pull, posture_gain
     )
@@ -368,7 +300,7 @@ def solve_ik(
         todo = torch.nonzero((e_pos > tol_pos) | (e_ang > tol_ang))[:, 0]
         if len(todo) == 0:
             break
-        start = _random_q(rng, len(todo))
+        start = random_q(rng, len(todo))
         pull_r = None if pull is None else pull[todo]
         q_r, pos_r, ang_r, it_r = _attempt_with_posture(
             kin, p[todo], u[todo], start, max_iter, damping, tol, pull_r, posture_gain
@@ -405,12 +337,13 @@ def track_poses(
         The preferred configuration (one for all poses, or one per pose), passed to
         :func:`solve_ik`: the free roll drifts towards it along the path, by a share of the
         (null-space) posture error in proportion to each step of the path, which keeps the
-        arm path continuous. Default: none (plain DLS, as before).
+        arm path continuous. Default: none (plain DLS).
     **options
         Passed to :func:`solve_ik` (e.g. ``posture_gain``); ``restarts`` defaults to 0 here,
         since a random restart would jump to another branch of solutions. Without restarts
         the poses are solved by :func:`cbnirl.sim.arm.ik_single.solve_one`, the same solver in
-        numpy on MuJoCo's kinematics (7x faster at batch 1).
+        numpy on MuJoCo's kinematics (faster at batch 1 than torch's per-operation overhead
+        allows).
 
     Returns
     -------
@@ -420,7 +353,7 @@ def track_poses(
         Which poses were reached within tolerance.
     """
     # Without restarts each pose is solved in numpy on MuJoCo's kinematics (the same solver,
-    # ~7x faster at batch 1: cbnirl.sim.arm.ik_single); restarts need the batched torch solver.
+    # cbnirl.sim.arm.ik_single); restarts need the batched torch solver.
     from cbnirl.sim.arm import ik_single  # it reads this module's settings
 
     restarts = options.pop("restarts", 0)

@@ -1,17 +1,15 @@
-"""One IK target at a time in numpy, on MuJoCo's kinematics: what
-:func:`~cbnirl.sim.arm.ik.track_poses`
-runs, pose after pose along a replay path.
+"""One IK target at a time in numpy, on MuJoCo's kinematics.
 
-:func:`~cbnirl.sim.arm.ik.solve_ik` is batched in torch, and at batch 1 each damped least-squares
-step costs about 3 ms, half of it pytorch-kinematics' Jacobian and half torch's per-operation
-overhead on 6-vectors (measured: 60 steps of a 20-pose track, 0.19 s). Tracking a replay path
-is sequential (each pose starts from the previous solution), so it cannot be batched; it was
-16 % of the TO+CBN-IRL rows' time. Here the same algorithm (the same steps, fade, patience and
-plain-DLS finish, see :mod:`cbnirl.sim.arm.ik`) runs on numpy arrays with the clamp's Jacobian
-from ``mj_jacSite``, in about 0.3 ms a step (7x faster over a 20-30 pose track).
-:func:`solve_one` returns what ``solve_ik`` does for one target without restarts: the same
-success and iterations, the answer within 1e-6 rad (MuJoCo's and pytorch-kinematics' clamp
-poses, read from the same MJCF, differ by ~1e-8 m; tested, ``tests/sim/test_ik_single.py``).
+This is what :func:`~cbnirl.sim.arm.ik.track_poses` runs, pose after pose along a replay path.
+:func:`~cbnirl.sim.arm.ik.solve_ik` is batched in torch, and at batch 1 its damped least-squares
+steps are dominated by pytorch-kinematics' Jacobian and torch's per-operation overhead on
+6-vectors. Tracking a replay path is sequential (each pose starts from the previous solution),
+so it cannot be batched. Here the same algorithm (the same steps, fade, patience and plain-DLS
+finish, see :mod:`cbnirl.sim.arm.ik`) runs on numpy arrays with the clamp's Jacobian from
+``mj_jacSite``. :func:`solve_one` returns what ``solve_ik`` does for one target without
+restarts: the same success and iterations, the answer within 1e-6 rad (MuJoCo's and
+pytorch-kinematics' clamp poses, read from the same MJCF, differ by ~1e-8 m;
+``tests/sim/arm/test_ik_single.py``).
 
 Written by hand because the solver is this project's own (:mod:`cbnirl.sim.arm.ik`); only the
 kinematics come from a library (MuJoCo).
@@ -93,7 +91,7 @@ def tool_kinematics(xml: str | None = None) -> ToolKinematics:
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    # np.cross on 3-vectors costs ~30 us in axis handling: half of a step when used.
+    # np.cross spends most of its time on axis handling for single 3-vectors.
     return np.array(
         [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
     )

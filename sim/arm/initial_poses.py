@@ -17,12 +17,9 @@ null-space posture term of :func:`~cbnirl.sim.arm.ik.solve_ik` pulling the free 
 home posture (:func:`~cbnirl.sim.arm.ik.home_posture`: HOME_Q, elbow up and tool down, with the
 ring axis turned to the pose's), and of the collision-free solutions the one closest to the
 home posture is kept among those with at least :data:`MIN_CLEARANCE` between the arm and the
-table, the pipe and itself (if none has, the one with the largest clearance).
-
-Measured with the Dijkstra baseline (64 poses, 16 on each built-in pipe, arm paths tracked with
-the posture term): preferring the largest clearance (capped at 5 cm) left 10 arm paths
-colliding, preferring the closest to the home posture 4, closest with a 1 cm floor 5; the
-clearance at the start says little about the path, the branch says much.
+table, the pipe and itself (if none has, the one with the largest clearance). Above that floor
+closeness to home decides, because the clearance at the start says little about the tracked
+path and the IK branch says much.
 """
 
 from __future__ import annotations
@@ -68,8 +65,8 @@ def encircles(line: np.ndarray, p: np.ndarray, u: np.ndarray) -> np.ndarray:
     pose ``(p, u) (n, 3)`` (inside its radius), i.e. is the clamp already round the pipe?
 
     Such a start is not a start of the task (bring the clamp onto the pipe): the ring is round
-    the pipe, tilted, and can only leave along it. Measured: 3-6 of 30 random poses per built-in
-    pipe were such, and their free roadmap states were pockets of a few dozen.
+    the pipe, tilted, and can only leave along it, so its free roadmap states form a small
+    pocket.
     """
     a, b = line[:-1], line[1:]  # (S, 3)
     da = np.einsum("nj,sj->ns", u, a) - np.einsum("nj,nj->n", u, p)[:, None]

@@ -3,19 +3,17 @@ give: the initial guess of an SQP leg that must change the arm's IK branch (turn
 turn, fold the elbow over) next to the pipe.
 
 Random initial poses near a pipe's opening are often reachable only on an IK branch far from the
-home posture (measured on bend180, 100 poses of seed 0: 18 start more than 2.5 rad from it, and
-7 of TO+CBN-IRL's 8 failures were among them). On that branch the learned band cannot be
-followed (the links sweep through the pipe or the table); the home branch's configuration at the
-opening is clear, but the straight joint line to it passes through the pipe, and the SQP, a
-local method, does not find its way round from there.
+home posture. On that branch the learned band cannot be followed (the links sweep through the
+pipe or the table); the home branch's configuration at the opening is clear, but the straight
+joint line to it passes through the pipe, and the SQP, a local method, does not find its way
+round from there.
 
 RRT-Connect (Kuffner and LaValle, 2000): two trees, from either end, each extended towards a
 random configuration and the other greedily towards it, until they meet; then random
 shortcuts. Joints that turn a full turn are angles: distances and steps take them the short way
-round. Written here because OMPL, the usual library, is not in this stack's lock file; a lazy
-PRM on scipy's KD-tree was tried first and failed every query (measured: 1500 free
-configurations lie 2.35 rad apart, median, in six joints; every edge from a start by the pipe
-collided).
+round. Written here because OMPL, the usual library, is not in this stack's lock file. A
+roadmap (PRM) does not suit this space: free configurations lie far apart in six joints, so
+edges from a start by the pipe collide.
 """
 
 from __future__ import annotations
@@ -43,8 +41,7 @@ def wrapped_delta(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def nearest_turn(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
     """``q (6,)`` with each periodic joint moved by whole turns to the equivalent angle nearest
     ``ref``'s, inside its limits: the same arm, reached from ``ref`` without a needless turn
-    (measured: a home-branch line turned the wrist by 6.9 rad and swept the ring through the
-    pipe)."""
+    (which can sweep the ring through the pipe)."""
     q = np.array(q, float)
     for j in np.flatnonzero(PERIODIC):
         k = np.round((ref[j] - q[j]) / TAU)

@@ -3,7 +3,7 @@ MuJoCo loads, batched forward kinematics and Jacobians of the flange.
 
 pytorch-kinematics 0.10 looks MuJoCo's joint types up in a dict keyed by ``mjtJoint`` members;
 with mujoco >= 4 and numpy 2 the types come back as ``np.int32`` and the lookup raises
-``KeyError`` (STACK.md). :func:`_patch_joint_types` re-keys that dict by ``int`` once.
+``KeyError``. :func:`_patch_joint_types` re-keys that dict by ``int`` once.
 """
 
 from __future__ import annotations

@@ -47,9 +47,8 @@ CLAMP_MOUNT = np.array(
 # front of the base: clear of the table and of every built-in pipe.
 HOME_Q = np.array([np.pi, -1.6, 1.2, -np.pi / 2 + 0.4, -np.pi / 2, 0.0])
 # The table is a solid block under its top and wider than the arm's reach (about 1 m from the
-# shoulder), so no link can pass below it: a 5 cm slab let IK and the SQP put the elbow 24 cm
-# under the top, through the table (measured: 9 of 400 sampled initial arm configurations,
-# 5 of them bend180 starts, each a TO+CBN-IRL failure from a configuration no arm can have).
+# shoulder), so no link can pass below it: under a thin slab IK and the SQP can put the elbow
+# through the table, a configuration no real arm can have.
 TABLE_X, TABLE_Y, TABLE_THICKNESS = (-1.1, 1.1), (-1.1, 1.1), 1.1
 CAMERA_POS = np.array([1.45, -1.05, 0.95])
 CAMERA_TARGET = np.array([0.45, 0.0, 0.25])
@@ -85,7 +84,7 @@ def _load_arm(arm_xml: str | Path | None) -> tuple[mujoco.MjSpec, str]:
     path = Path(arm_xml)
     if not path.is_file():
         raise ValueError(f"{path}: no such arm MJCF file")
-    return mujoco.MjSpec.from_file(str(path)), str(path)  # from_file wants str (STACK.md)
+    return mujoco.MjSpec.from_file(str(path)), str(path)  # from_file rejects a Path
 
 
 def _flange(spec: mujoco.MjSpec, source: str) -> tuple[mujoco.MjsBody, np.ndarray]:

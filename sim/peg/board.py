@@ -25,7 +25,8 @@ import numpy as np
 
 from cbnirl.sim.errors import InputError
 from cbnirl.sim.peg.screwdriver import SHAFT_RADIUS
-from cbnirl.sim.pipe.tube import TABLE_CLEARANCE, TABLE_TOP, read_json_file
+from cbnirl.sim.registry import world_kind
+from cbnirl.sim.tool.world import TABLE_CLEARANCE, TABLE_TOP, read_json_file
 
 WIDTH, HEIGHT, THICKNESS = 0.30, 0.20, 0.02
 HOLE_SIZE = 0.02  # side of a square hole: 2 cm - 2 x 4 mm shaft = 1.2 cm total clearance
@@ -39,7 +40,7 @@ FIELDS = (
     "name",
 )  # fmt: skip
 REQUIRED = ("centre", "normal", "x_axis")
-BUILTIN_PEGBOARDS = ("train", "test")
+BUILTIN_PEGBOARDS = world_kind("pegboard").builtins  # their specs: BUILTIN_SPECS
 
 
 class PegboardError(InputError):

@@ -1,7 +1,7 @@
 """The screwdriver-insertion expert: over to the target hole, then down its axis.
 
 The same ``(T, 6)`` pose vectors as :func:`~cbnirl.sim.pipe.demo.expert_tool_demo` (tip and
-scaled axis), every :data:`~cbnirl.sim.pipe.demo.DEMO_STEP` of the pose metric.
+scaled axis), every :data:`~cbnirl.sim.tool.demo.DEMO_STEP` of the pose metric.
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from cbnirl.sim.peg.world import PegWorld
-from cbnirl.sim.pipe.demo import DEMO_STEP
+from cbnirl.sim.tool.demo import DEMO_STEP
 from cbnirl.sim.tool.space import interpolate
 
 

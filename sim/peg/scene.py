@@ -16,7 +16,7 @@ import numpy as np
 
 from cbnirl.sim.peg.board import Pegboard
 from cbnirl.sim.peg.screwdriver import SHAFT_RADIUS, shaft_geom, shaft_segments
-from cbnirl.sim.pipe.clamp import FreeToolScene, free_tool_mjcf
+from cbnirl.sim.tool.scene import FreeToolScene, free_tool_mjcf
 
 SEARCH_STEPS = 80  # golden-section steps: the bracket shrinks to 0.618^80 ~ 1e-17 of the shaft
 
@@ -39,7 +39,7 @@ def board_geoms(board: Pegboard) -> str:
 
 def shaft_board_mjcf(board: Pegboard) -> str:
     """A scene with the board and a free-floating shaft
-    (:func:`~cbnirl.sim.pipe.clamp.free_tool_mjcf`)."""
+    (:func:`~cbnirl.sim.tool.scene.free_tool_mjcf`)."""
     return free_tool_mjcf("shaft_board", board_geoms(board), "screwdriver", shaft_geom())
 
 

@@ -38,9 +38,9 @@ def shaft_geom(prefix: str = "shaft") -> str:
     axis (the handle lies towards -z): a cylinder and a sphere at each end, exactly a capsule.
 
     Not a MuJoCo capsule: its capsule-box test misses deep overlaps (a capsule whose centre is
-    inside a thin box went undetected in about 40% of random orientations, MuJoCo 4.0), and a
-    shaft poking through the board is exactly such a case. Cylinder-box goes through the general
-    convex solver and sphere-box is exact; neither missed one in the same test.
+    inside a thin box), and a shaft poking through the board is exactly such a case.
+    Cylinder-box goes through the general convex solver and sphere-box is exact; the contacts
+    are held against the exact distance in tests/sim/peg/test_board.py.
     """
     far, near = -(SHAFT_LENGTH - SHAFT_RADIUS), -SHAFT_RADIUS
     r = f"{SHAFT_RADIUS:.9g}"

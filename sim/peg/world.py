@@ -2,11 +2,12 @@
 the 5D tool-pose space (:mod:`cbnirl.sim.tool.space`; the pose's point is the screwdriver's tip,
 its axis points from the handle towards the tip).
 
-It answers what the pipe world answers (:class:`~cbnirl.sim.pipe.world.PipeWorld`: ``pipe``,
+It is a :class:`~cbnirl.sim.tool.world.ToolWorld`, as the clamp's pipe world is (``pipe``,
 ``tangents``, ``guidance``, ``weight``, ``start``, ``goal``, ``in_collision``, ``blocked``,
-``features``, ``source``, ``kind``, ``feature_names``), so the tool roadmap, the preparation
+``features``, ``source``, ``feature_names``), so the tool roadmap, the preparation
 (:func:`~cbnirl.inference.tool_problem.prepare_pipe`) and the replay
-(:func:`~cbnirl.inference.replay.tool.predict_pipe`) run on it unchanged. The "pipe" is the
+(:func:`~cbnirl.inference.replay.tool.predict_pipe`) run on it unchanged; its own kind of world
+is ``"pegboard"`` (:data:`cbnirl.sim.registry.KINDS`), its ``kind`` ``"peg"``. The "pipe" is the
 target hole's axis, a straight centre line from the insertion start :data:`OPENING_HEIGHT`
 above the board (the opening) through the hole's mouth to :data:`INSERT_DEPTH` inside the
 board (the goal), directed into the board; its radius is half the hole's side. The task: bring
@@ -23,27 +24,22 @@ from typing import Any
 
 import numpy as np
 
-from cbnirl.sim.peg.board import Pegboard, PegboardError, pegboard_from_dict
-from cbnirl.sim.pipe.tube import Pipe
-from cbnirl.sim.pipe.world import TOOL_FEATURES
+from cbnirl.sim.peg.board import Pegboard, PegboardError, load_pegboard, pegboard_from_dict
+from cbnirl.sim.tool.centerline import TOOL_FEATURES, Pipe
 from cbnirl.sim.tool.roadmap import ToolRoadmapConfig
 from cbnirl.sim.tool.space import ORIENTATION_WEIGHT, axis_angle, embed
 from cbnirl.sim.tool.world import ToolWorld, world_fields, world_start
 
 # The insertion starts 10 cm above the top surface: the co-axial stretch must be a fair share of
 # the demonstration (at least a quarter of its feature windows, ProblemConfig.min_fraction) for
-# centre alignment and relative orientation to become candidate constraint features. Measured on
-# the expert of the training board (default start): from 5 cm above with 4 cm edges they were
-# consistent in 11% and 0% of the windows; from 10 cm above with the 2 cm edges below, in 41%
-# and 30% (4 cm edges: 33% and 17%).
+# centre alignment and relative orientation to become candidate constraint features.
 OPENING_HEIGHT = 0.10
 INSERT_DEPTH = 0.015  # metres below the top surface where it ends (the board is 2 cm thick)
 # The default start: just above the board's level and out past its edge beside the target hole,
 # the tool tilted away from the hole. The approach then rises to the opening while moving in and
 # turning, which no subgoal at the bottom of the hole explains, so the approach and the insertion
-# are told apart. From 15 cm above and 12 cm out, the approach also heads towards the bottom:
-# CBN-IRL's unconstrained partition to the bottom took it and the last 2.6 cm of the insertion,
-# and the co-axial band ended 1 cm above the hole.
+# are told apart (from a start high above the board the approach also heads towards the bottom,
+# and one unconstrained partition explains it and the end of the insertion).
 START_UP = 0.04  # metres above the top surface ...
 START_SIDE = 0.15  # ... and this far from the hole, outwards along the board's x axis
 START_TILT = 1.0  # radians between the start's axis and the hole's
@@ -98,13 +94,11 @@ class PegWorld(ToolWorld):
     name: str = "pegboard"
     source: str = "<pegboard>"
 
-    # Tool-pose worlds are told from 2D ones by this kind (cbnirl.sim.plane.features and
-    # cbnirl.analysis.jobs.fit dispatch on it): features, preparation and replay are the pipe
-    # world's. ``to_dict`` says "peg".
-    kind = "pipe"
+    # Its own type (also "type" in to_dict, as saved runs record it); the layers above tell
+    # tool-pose worlds from 2D ones by their ToolWorld base, not by this.
+    kind = "peg"
     feature_names = TOOL_FEATURES
     edge_step = EDGE_STEP
-    json_type = "peg"
     json_part = "board"
 
     @cached_property
@@ -154,3 +148,9 @@ def peg_world_from_dict(data: dict[str, Any], source: str = "<dict>") -> PegWorl
     """Read :meth:`PegWorld.to_dict` back."""
     board, start, weight = world_fields(data, source, PegWorld, PegboardError)
     return peg_world(pegboard_from_dict(board, source), start, weight)
+
+
+def load_peg_world(spec: str, start: np.ndarray | None = None) -> PegWorld:
+    """A built-in pegboard name or pegboard JSON path as a world with the default (or given)
+    start (:func:`~cbnirl.sim.peg.board.load_pegboard`, :func:`peg_world`)."""
+    return peg_world(load_pegboard(spec), start)

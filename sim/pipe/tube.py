@@ -1,6 +1,7 @@
 """Pipes for the clamp-passing task: a centre line (polyline, metres, robot base frame) and a
-radius; JSON ``{"centerline": [[x, y, z], ...], "radius": r}``; the built-ins ``straight``,
-``bend90``, ``bend180`` and ``multibend``; and the paper's pipe features (Sec. 4).
+radius (:class:`~cbnirl.sim.tool.centerline.Pipe`, whose features are the paper's pipe features,
+Sec. 4); JSON ``{"centerline": [[x, y, z], ...], "radius": r}``, its validation, and the
+built-ins ``straight``, ``bend90``, ``bend180`` and ``multibend``.
 
 Built-in bends are rounded: their centre lines sample circular arcs, so the tube swept along
 them (and the capsule chain the scene builds from them) has no kinks.
@@ -8,45 +9,23 @@ them (and the capsule chain the scene builds from them) has no kinks.
 
 from __future__ import annotations
 
-import json
 import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from cbnirl.sim.arm.ur5e import UR5E_DH
-from cbnirl.sim.errors import InputError, PipeError
-from cbnirl.sim.geometry import nearest_on_segments, polyline_segments
-from cbnirl.sim.tool.space import unit
+from cbnirl.sim.errors import PipeError
+from cbnirl.sim.registry import world_kind
+from cbnirl.sim.tool.centerline import Pipe
+from cbnirl.sim.tool.world import TABLE_CLEARANCE, TABLE_TOP, read_json_file
 
 # The UR5e's reach is 850 mm from the shoulder axis; keep the tube inside it with a margin.
 REACH = 0.85
 SHOULDER = np.array([0.0, 0.0, UR5E_DH.d[0]])
-TABLE_TOP = 0.0  # the base sits on the table top
-TABLE_CLEARANCE = 0.02
-BUILTIN_PIPES = ("straight", "bend90", "bend180", "multibend")
+BUILTIN_PIPES = world_kind("pipe").builtins  # their centre lines: CORNERS
 RADIUS = 0.03
-
-
-@dataclass(frozen=True, eq=False)
-class Pipe:
-    """A tube of ``radius`` about ``centerline (n, 3)``; its opening is ``centerline[0]``."""
-
-    centerline: np.ndarray
-    radius: float
-    name: str = "pipe"
-    source: str = "<pipe>"
-
-    @property
-    def length(self) -> float:
-        """Length of the centre line."""
-        return float(np.linalg.norm(np.diff(self.centerline, axis=0), axis=1).sum())
-
-    def to_dict(self) -> dict[str, Any]:
-        """The JSON form, readable by :func:`pipe_from_dict`."""
-        return {"name": self.name, "centerline": self.centerline.tolist(), "radius": self.radius}
 
 
 def _points(value: Any, source: str) -> np.ndarray:
@@ -117,30 +96,6 @@ def pipe_from_dict(data: Any, source: str = "<dict>") -> Pipe:
     line, radius = _points(data["centerline"], source), _radius(data["radius"], source)
     _check_placement(line, radius, source)
     return Pipe(line, radius, str(data.get("name", Path(source).stem)), source)
-
-
-def read_json_file(path: str | Path, error: type[InputError]) -> Any:
-    """The JSON content of a pipe or pegboard file, not yet validated.
-
-    Parameters
-    ----------
-    path : str or pathlib.Path
-        The file.
-    error : type[InputError]
-        The error class of what the file holds (:class:`PipeError`, ``PegboardError``).
-
-    Raises
-    ------
-    InputError
-        Of class ``error``, on field ``"<file>"``: no such file, or not valid JSON.
-    """
-    path = Path(path)
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        raise error(str(path), "<file>", "no such file") from None
-    except json.JSONDecodeError as exc:
-        raise error(str(path), "<file>", f"not valid JSON ({exc})") from None
 
 
 def read_pipe_file(path: str | Path) -> Pipe:
@@ -216,69 +171,3 @@ def load_pipe(spec: str | Path) -> Pipe:
             str(spec), "<name>", f"not a built-in pipe ({', '.join(BUILTIN_PIPES)}) or a JSON file"
         )
     return read_pipe_file(spec)
-
-
-PIPE_FEATURES = ("progress", "distance_from_pipe", "centre_alignment", "relative_orientation")
-
-
-def centerline_tangents(line: np.ndarray) -> np.ndarray:
-    """Unit tangent ``(n, 3)`` at every centre-line point (mean of the adjacent segments)."""
-    seg = unit(np.diff(np.asarray(line, float), axis=0))
-    return unit(np.vstack([seg[:1], seg[:-1] + seg[1:], seg[-1:]]))
-
-
-def local_tangents(line: np.ndarray, segment: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """The centre line's direction ``(n, 3)`` at fraction ``t`` of ``segment``: its two end
-    points' tangents (:func:`centerline_tangents`) blended linearly, normalised.
-
-    Continuous along the line. A segment's own direction is not: the built-in bends sample an
-    arc every 8 degrees, so the relative orientation measured against segment directions jumped
-    by up to 0.14 rad where the nearest segment changed, more than a learned band's zeta (0.1
-    rad), and an SQP waypoint across such a switch could not be linearised (measured: multibend
-    legs stalled at the penalty limit on it)."""
-    vt = centerline_tangents(line)
-    t = np.asarray(t, float)[:, None]
-    blend = (1.0 - t) * vt[segment] + t * vt[segment + 1]
-    return blend / np.linalg.norm(blend, axis=1, keepdims=True)
-
-
-def pipe_features(pipe: Pipe, positions: np.ndarray, axes: np.ndarray, start: np.ndarray):
-    """The paper's pipe features (Sec. 4) of clamp poses; collision comes from the scene.
-
-    Parameters
-    ----------
-    pipe : Pipe
-    positions : numpy.ndarray
-        (n, 3) clamp centres.
-    axes : numpy.ndarray
-        (n, 3) clamp axes (any length; the ring is symmetric, so u and -u are the same pose).
-    start : numpy.ndarray
-        (3,) the task's start position ``s_0``.
-
-    Returns
-    -------
-    numpy.ndarray
-        (n, 4): progress (arc length of the nearest centre-line point over the pipe length, 0
-        at the opening, 1 at the far end), distance from the pipe (``d(s, s_pipe) / (d(s_pipe,
-        s_0) + d(s_pipe, s))`` with ``s_pipe`` the opening), centre alignment (distance to the
-        centre line, metres) and relative orientation (angle between the axis and the local
-        centre-line direction, radians in [0, pi/2]; the direction is continuous along the
-        line: :func:`local_tangents`).
-    """
-    p = np.atleast_2d(np.asarray(positions, float))
-    u = np.atleast_2d(np.asarray(axes, float))
-    u = u / np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-300)
-    segs = polyline_segments(pipe.centerline)
-    near = nearest_on_segments(p, segs)
-    seg_len = np.linalg.norm(segs[:, 1] - segs[:, 0], axis=1)
-    before = np.concatenate([[0.0], np.cumsum(seg_len)])[near.segment]
-    into = np.linalg.norm(near.point - segs[near.segment, 0], axis=1)  # along the segment
-    along = before + into
-    t = np.clip(into / np.maximum(seg_len[near.segment], 1e-300), 0.0, 1.0)
-    tangent = local_tangents(pipe.centerline, near.segment, t)
-    cos = np.clip(np.abs(np.einsum("ij,ij->i", u, tangent)), 0.0, 1.0)
-    opening = pipe.centerline[0]
-    d_open = np.linalg.norm(p - opening, axis=1)
-    d_start = float(np.linalg.norm(opening - np.asarray(start, float)))
-    dist = d_open / np.maximum(d_start + d_open, 1e-12)
-    return np.stack([along / pipe.length, dist, near.distance, np.arccos(cos)], axis=1)

@@ -1,8 +1,10 @@
 """A clamp-passing world: one pipe and a start pose of the clamp, in the 5D tool-pose space.
 
-It answers what the learning and prediction layers ask of a 2D world (``kind``, ``name``,
-``source``, ``start``, ``goal``, ``in_collision``, ``blocked``, ``to_dict``), so the projection,
-the problem assembly and the replay run unchanged on tool poses (:mod:`cbnirl.sim.tool.space`).
+It answers what the learning and prediction layers ask of any world
+(:class:`cbnirl.sim.registry.World`: ``kind``, ``name``, ``source``, ``start``, ``goal``,
+``features``, ``in_collision``, ``blocked``, ``to_dict``), so the projection, the problem assembly
+and the replay run unchanged on tool poses (:mod:`cbnirl.sim.tool.space`). Its kind of world is
+``"pipe"`` (:data:`cbnirl.sim.registry.KINDS`).
 The task: bring the clamp to the pipe's opening, align it with the pipe, slide it co-axially to
 the far end (the goal) without touching the pipe.
 """
@@ -16,11 +18,11 @@ from typing import Any
 import numpy as np
 
 from cbnirl.sim.errors import PipeError
-from cbnirl.sim.pipe.tube import PIPE_FEATURES, Pipe, centerline_tangents, load_pipe, pipe_from_dict
+from cbnirl.sim.pipe.tube import load_pipe, pipe_from_dict
+from cbnirl.sim.tool.centerline import TOOL_FEATURES, Pipe, centerline_tangents
 from cbnirl.sim.tool.space import ORIENTATION_WEIGHT, embed, split, unit
 from cbnirl.sim.tool.world import ToolWorld, world_fields, world_start
 
-TOOL_FEATURES = (*PIPE_FEATURES, "collision")
 # The default start sits beside the pipe, past its opening, with the clamp turned across it:
 # the approach then moves back and sideways to the opening while turning, which no subgoal at
 # the far end explains (from a start in line with the pipe, going to the far end and going to
@@ -39,8 +41,7 @@ EDGE_STEP = 0.005  # metres between collision checks along a move
 # of these directions (away from the nearest centre-line point, that and up, up, along the axis
 # or against it), by the first of these distances (m), that clears the moves, turning in line with
 # the pipe there if the turn on the way is what is blocked. Without it the roadmap's samples
-# about the guidance collide, and the start is left in a pocket of a few dozen free states
-# (measured: 3-6 of 30 random initial poses per built-in pipe).
+# about the guidance collide, and the start is left in a pocket of a few dozen free states.
 RETREAT_DISTANCES = (0.05, 0.1, 0.15)
 MIN_SIDE = 0.02  # m: a start closer than this to the pipe's axis line approaches on the +z side
 MIN_APPROACH_HEIGHT = 0.1  # m above the table top: the ring (6.6 cm outer radius) stays clear
@@ -79,7 +80,6 @@ class PipeWorld(ToolWorld):
     kind = "pipe"
     feature_names = TOOL_FEATURES
     edge_step = EDGE_STEP
-    json_type = "pipe"
     json_part = "pipe"
 
     @cached_property

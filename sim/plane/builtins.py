@@ -16,6 +16,7 @@ import numpy as np
 
 from cbnirl.sim.errors import WorldError
 from cbnirl.sim.plane.worlds import World, read_world_file, world_from_dict
+from cbnirl.sim.registry import world_kind
 
 # The authors' semicircle set-up: start-goal distance 44, wall radius 1.2 x 22, expert radius 22.
 SEMICIRCLE_CENTRE = (30.0, 15.0)
@@ -35,7 +36,7 @@ SINUSOID_POINTS = 201
 SINUSOID_RANGES = {"h": (0.5, 3.0), "w": (0.5, 3.0), "theta0": (-math.pi, math.pi)}
 SINUSOID_DEFAULT = {"h": 1.5, "w": 1.5, "theta0": 0.0}
 
-BUILTINS = ("semicircle", "sinusoid")
+BUILTINS = world_kind("plane").builtins  # the "plane" kind's (cbnirl.sim.registry)
 
 
 def _arc(radius: float, n: int) -> np.ndarray:

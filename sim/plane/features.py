@@ -1,6 +1,8 @@
-"""Coordinate-free state features (paper Sec. 3-4), one set per world type.
+"""Coordinate-free state features of 2D worlds (paper Sec. 3-4), one set per world type
+(:meth:`cbnirl.sim.plane.worlds.World.features`).
 
-Pipe worlds (tool poses; :class:`~cbnirl.sim.pipe.world.PipeWorld`) compute their own.
+Tool-pose worlds compute their own (:meth:`cbnirl.sim.tool.world.ToolWorld.features`); the
+layers above ask any world for ``world.features`` (:class:`cbnirl.sim.registry.World`).
 
 ``walls`` worlds (the semicircle): distances to goal and start over |goal - start|; for each wall,
 distances to its start, middle (by arc length) and end points over the wall's diameter (the largest
@@ -23,8 +25,6 @@ from cbnirl.sim.plane.worlds import World
 
 def feature_names(world: World) -> tuple[str, ...]:
     """Names of the features :func:`features` returns for this world, in column order."""
-    if world.kind == "pipe":  # a PipeWorld (cbnirl.sim.pipe.world) computes its own
-        return tuple(world.feature_names)
     if world.kind == "passage":
         return (
             "wall_ratio",
@@ -82,8 +82,6 @@ def _passage_features(world: World, points: np.ndarray) -> np.ndarray:
 def features(world: World, points: np.ndarray) -> np.ndarray:
     """Feature matrix ``(n, K)`` of ``points (n, 2)``; columns as :func:`feature_names`."""
     points = np.atleast_2d(np.asarray(points, dtype=float))
-    if world.kind == "pipe":
-        return world.features(points)
     if world.kind == "passage":
         return _passage_features(world, points)
     return _walls_features(world, points)

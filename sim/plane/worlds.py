@@ -29,7 +29,11 @@ KINDS = ("passage", "walls")
 
 @dataclass(frozen=True, eq=False)
 class World:
-    """A validated 2D world. Build it with :func:`world_from_dict` or :func:`load_world`."""
+    """A validated 2D world. Build it with :func:`world_from_dict` or :func:`load_world`.
+
+    Its ``kind`` is ``"passage"`` or ``"walls"`` (the kind of world ``"plane"`` of
+    :mod:`cbnirl.sim.registry`); it answers :class:`cbnirl.sim.registry.World`.
+    """
 
     kind: str
     bounds: np.ndarray  # (4,) xmin, ymin, xmax, ymax
@@ -105,6 +109,20 @@ class World:
     def guidance(self) -> np.ndarray:
         """The guidance path: start, waypoints, goal, ``(W + 2, 2)``."""
         return np.vstack([self.start, self.waypoints, self.goal])
+
+    @property
+    def feature_names(self) -> tuple[str, ...]:
+        """Names of :meth:`features`' columns (:func:`cbnirl.sim.plane.features.feature_names`)."""
+        from cbnirl.sim.plane.features import feature_names  # that module imports this one
+
+        return feature_names(self)
+
+    def features(self, points: np.ndarray) -> np.ndarray:
+        """Feature matrix ``(n, K)`` of ``points (n, 2)``
+        (:func:`cbnirl.sim.plane.features.features`)."""
+        from cbnirl.sim.plane.features import features
+
+        return features(self, points)
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form, readable by :func:`world_from_dict`."""

@@ -1,16 +1,20 @@
-"""Differentiable pipe features of clamp poses (torch, float64), and their Jacobians with respect
-to the joint angles through the arm's forward kinematics.
+"""Differentiable pipe features of clamp poses (torch, float64) and their joint-angle Jacobians.
 
-The features are those of :func:`cbnirl.sim.pipe.tube.pipe_features` (same names, same values):
+The features are those of :func:`cbnirl.sim.tool.centerline.pipe_features` (same names and
+values):
 
-* ``progress``: arc length of the nearest centre-line point over the pipe length;
+* ``progress``: arc length of the nearest centre-line point (the foot) over the pipe length;
 * ``distance_from_pipe``: ``d(s, s_pipe) / (d(s_pipe, s_0) + d(s_pipe, s))``, ``s_pipe`` the
   opening;
 * ``centre_alignment``: distance from the clamp centre to the centre line (m);
-* ``relative_orientation``: angle between the ring axis and the nearest segment's direction, in
-  ``[0, pi/2]`` (the ring is symmetric, so u and -u are the same pose).
+* ``relative_orientation``: angle between the ring axis and the centre line's direction at the
+  foot, in ``[0, pi/2]`` (the ring is symmetric, so u and -u are the same pose). The direction
+  is continuous along the line: the unit tangents at the nearest segment's two end points
+  (:func:`~cbnirl.sim.tool.centerline.centerline_tangents`) blended linearly by the foot's
+  fraction ``t`` along the segment and normalised, as
+  :func:`~cbnirl.sim.tool.centerline.local_tangents` does.
 
-The nearest segment is chosen by argmin, exactly as the numpy version does (it calls the same
+The nearest segment is chosen by argmin, as the numpy version does (the same
 :func:`~cbnirl.sim.geometry.nearest_on_segments` on detached positions); given the segment,
 every feature is a differentiable function of the pose. Two forms are chosen for conditioning:
 
@@ -35,7 +39,7 @@ import torch
 from cbnirl.sim.arm.ik import tool_forward
 from cbnirl.sim.arm.kinematics import ArmKinematics
 from cbnirl.sim.geometry import nearest_on_segments, polyline_segments
-from cbnirl.sim.pipe.tube import PIPE_FEATURES, Pipe, centerline_tangents
+from cbnirl.sim.tool.centerline import PIPE_FEATURES, Pipe, centerline_tangents
 
 # The range each feature can take: a bound outside it can never be active (sqp drops it).
 FEATURE_RANGES = {
@@ -55,7 +59,7 @@ class PipeGeometry(NamedTuple):
     step: torch.Tensor  # (m, 3) b - a
     step2: torch.Tensor  # (m,) |b - a|^2
     before: torch.Tensor  # (m,) arc length up to each segment's start
-    tangent: torch.Tensor  # (m + 1, 3) unit tangents at the points (pipes.centerline_tangents)
+    tangent: torch.Tensor  # (m + 1, 3) unit tangents at the points (centerline.centerline_tangents)
     length: float  # centre-line length
     opening: torch.Tensor  # (3,) centre-line point 0
 
@@ -116,12 +120,12 @@ def pipe_features_torch(
         The task's start position ``s_0`` (for ``distance_from_pipe``).
     names : sequence of str
         Which features, in which order (default: all of
-        :data:`~cbnirl.sim.pipe.tube.PIPE_FEATURES`).
+        :data:`~cbnirl.sim.tool.centerline.PIPE_FEATURES`).
 
     Returns
     -------
     tensor (B, K)
-        The features named, in order; equal to :func:`~cbnirl.sim.pipe.tube.pipe_features`.
+        The features named, in order; equal to :func:`~cbnirl.sim.tool.centerline.pipe_features`.
     """
     names = _check_names(names)
     geo = pipe_geometry(pipe)
@@ -142,7 +146,7 @@ def pipe_features_torch(
         out["centre_alignment"] = _safe_norm(p - (a + t[:, None] * ab))
     if "relative_orientation" in names:
         unit = u / _safe_norm(u)[:, None]
-        # The direction at the foot, continuous along the line (pipes.local_tangents).
+        # The direction at the foot, continuous along the line (centerline.local_tangents).
         blend = (1.0 - t)[:, None] * geo.tangent[seg] + t[:, None] * geo.tangent[seg + 1]
         tangent = blend / _safe_norm(blend)[:, None]
         cos = torch.abs((unit * tangent).sum(dim=1))

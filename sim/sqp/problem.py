@@ -19,7 +19,7 @@ import numpy as np
 from cbnirl.sim.arm.kinematics import ArmKinematics
 from cbnirl.sim.arm.scene import ArmScene
 from cbnirl.sim.arm.ur5e import UR5E_LIMITS
-from cbnirl.sim.pipe.tube import PIPE_FEATURES, Pipe
+from cbnirl.sim.tool.centerline import PIPE_FEATURES, Pipe
 
 JOINT_LOWER = np.array([lo for lo, _ in UR5E_LIMITS])  # rad, per joint
 JOINT_UPPER = np.array([hi for _, hi in UR5E_LIMITS])
@@ -187,15 +187,14 @@ class SQPConfig:
     expand: float = 1.5
     mu_init: float = 10.0
     mu_factor: float = 10.0
-    # Over the whole leg, dense rounds included (mu <= 10 * 10^3). TrajOpt's 5 cost the most
-    # where nothing comes of them: of ~2000 converged legs (16 poses of each Table 1 row), none
-    # needed mu above 10^3, while failing legs spent seconds in QPs at 10^5 and 10^6.
+    # Over the whole leg, dense rounds included (mu <= 10 * 10^3). Converged legs do not need
+    # mu above 10^3 (TrajOpt allows 5 increases), and QPs at higher mu are ill-conditioned and
+    # slow where the leg fails anyway.
     mu_increases: int = 3
     tol: float = 1e-4  # goal (m, and axis components) and features (their units)
     collision_tol: float = 1e-3  # m: a millimetre inside the margin is still clear
     # Converged when the model promises less than this (TrajOpt's min_approx_improve) ...
-    # 1e-6 let band legs creep on for 100-250 accepted steps worth < 1e-4 each (measured:
-    # half the TO+CBN-IRL rows' time, the same successes at 1e-4).
+    # Smaller values let band legs creep on for many accepted steps of negligible improvement.
     min_model_improve: float = 1e-4
     min_model_improve_frac: float = 1e-5  # ... or less than this fraction of the merit
     max_qp_solves: int = 300
@@ -210,12 +209,8 @@ class SQPConfig:
     qp_eps: float = 1e-8  # proxsuite's absolute tolerance
     # proxsuite's outer (augmented Lagrangian) iterations per QP, and its inner (semismooth
     # Newton) iterations per outer one. A QP stopped by either counts as failed (the box
-    # shrinks). Measured on 1,700 solved QPs (TO+CBN-IRL at eta 10 on bend180, TO+BN-IRL at
-    # eta 1e-3 on bend180 and multibend): at most 135 outer iterations and 71 inner ones per
-    # outer. Near the penalty cap a QP could run 2000 outer iterations (~2 s); at mu = 10 two
-    # QPs of TO+BN-IRL's multibend pose 47 ran 2000 x 1500 inner iterations (proxsuite's
-    # default cap), 160 s each (that pose: 325 s, 26 s with the caps at 1000 and 150). The caps
-    # bound a QP at 75,000 inner iterations, ~4 s.
+    # shrinks). Solved QPs stay well below both caps, which bound a rare ill-conditioned QP at
+    # 75,000 inner iterations (proxsuite's default caps allow millions).
     qp_max_iter: int = 500
     qp_max_iter_in: int = 150
     ik_restarts: int = 5  # for the default initial trajectory

@@ -1,18 +1,13 @@
 """proxsuite's ProxQP from the build that gives the same answer twice.
 
-``import proxsuite`` loads the most vectorised build the CPU has (AVX-512 or AVX2). Measured on
-this project's machine (proxsuite 0.8.0, a dense 158-variable QP with 125 rows and box bounds,
-solved by 20 fresh solver objects with identical data): the AVX-512 build returned 12 identical
-solutions out of 20 and the AVX2 build 14, the others 1 ulp apart (up to 7.5e-16), varying with
-where the solver's buffers happen to be allocated. The SQP's step acceptance amplifies such a
-difference, so the same pose, planned twice in one process, ended up to 0.03 rad apart. The
-plain build (SSE2, always aligned) returned 20 identical solutions in the same time (3.5 ms per
-solve), so the planner loads that build.
+``import proxsuite`` loads the most vectorised build the CPU has (AVX-512 or AVX2). Those builds
+can return solutions 1 ulp apart for identical data, depending on where the solver's buffers
+are allocated, and the SQP's step acceptance amplifies such a difference into visibly different
+trajectories for the same pose. The plain build (SSE2, always aligned) gives the same answer
+every time, so the planner loads that build.
 
-The plain build costs time: the benchmark leg (``benchmarks/bench_sqp.py``, L = 20) took a
-median 0.41-0.46 s against the AVX-512 build's 0.32-0.35 s, interleaved runs. Set
-``CBNIRL_PROXSUITE_BUILD=vectorised`` (before the first import) for the faster, last-bit
-irreproducible one.
+The plain build is slower per leg. Set ``CBNIRL_PROXSUITE_BUILD=vectorised`` (before the first
+import) for the faster, last-bit irreproducible one.
 
 Only one build may live in a process (their nanobind types clash, and the second aborts it), so
 the loaded build is also registered as ``proxsuite``: a later ``import proxsuite`` (qpsolvers',

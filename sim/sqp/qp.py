@@ -1,5 +1,4 @@
-"""The QP of one linearisation and the l1 merit of one leg's SQP planner
-(:mod:`cbnirl.sim.sqp.solver`).
+"""The QP of one linearisation and the l1 merit of the leg planner (:mod:`cbnirl.sim.sqp.solver`).
 
 Slacks. The nonlinear constraints enter the QP as l1 penalties: each row of
 :class:`~cbnirl.sim.sqp.rows.Rows` asks ``g_i + G_i dq <= s_k``, ``s_k >= 0``, and the QP
@@ -17,9 +16,9 @@ the trust region and the joint limits (:func:`trust_box`), and the slacks, ``s >
 alone, as a linear term (the Hessian stays the convex one of the displacements), the model merit
 by its linearisation and the exact merit by its value.
 
-Threads: proxsuite's dense solver uses OpenMP; with two busy cores its default of one thread
-per core made each QP 3-4 times slower. ``torch.set_num_threads(1)`` (the tests and benchmark
-call it) sets the OpenMP runtime proxsuite shares with torch.
+Threads: proxsuite's dense solver uses OpenMP, one thread per core by default, which slows
+each QP down on a busy machine. ``torch.set_num_threads(1)`` (the tests and benchmark call it)
+sets the OpenMP runtime proxsuite shares with torch.
 """
 
 from __future__ import annotations
@@ -87,8 +86,7 @@ def trust_box(x: np.ndarray, trust: float) -> tuple[np.ndarray, np.ndarray]:
 
 def build_qp(q: np.ndarray, rows: Rows, mu: float, trust: float, hessian: np.ndarray) -> QPData:
     """The penalty QP of one linearisation (a pure function of its inputs); ``hessian`` is
-    :func:`cost_hessian`'s (passed in: it is constant, and a 100 x 100 product per call costs
-    more than the rest of the QP's assembly)."""
+    :func:`cost_hessian`'s, passed in because it is constant and costly to rebuild per call."""
     x = q[1:].reshape(-1)
     n_q, n_s = len(x), len(rows.kind)
     H = np.zeros((n_q + n_s, n_q + n_s))
@@ -158,10 +156,8 @@ class QPSolver:
             if same_rows:
                 self.qp.update(l_box=data.lb, u_box=data.ub)
             else:
-                # The preconditioner is recomputed for every linearisation. Keeping the leg's
-                # first (proxsuite's default) looked faster on 16 poses a row, then a failing
-                # leg of TO+BN-IRL on bend180 (pose 68 of seed 0) took over 20 minutes, its QPs
-                # at high mu running to their iteration limit; with the update, 5.8 s.
+                # The preconditioner is recomputed for every linearisation: keeping the leg's
+                # first (proxsuite's default) lets QPs at high mu run to their iteration limit.
                 self.qp.update(
                     g=data.g, C=data.C, l=data.l, u=data.u, l_box=data.lb, u_box=data.ub,
                     update_preconditioner=True,

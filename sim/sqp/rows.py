@@ -1,8 +1,7 @@
-"""The linearisation of one leg's constraints (:mod:`cbnirl.sim.sqp.solver`): rows ``g(x) <= 0`` of
-a
-trajectory ``x = q_2..q_L`` and their Jacobians.
+"""Linearised constraint rows ``g(x) <= 0`` of one leg's trajectory ``x = q_2..q_L``.
 
-Rows come in the order goal, features (waypoint by waypoint), collision (point by point):
+Used by :mod:`cbnirl.sim.sqp.solver`. Rows come in the order goal, features (waypoint by
+waypoint), collision (point by point):
 
 * goal, at ``q_L``: ``h``, the 3 position errors and the 2 axis components ``u . e_1``,
   ``u . e_2`` (``e_1, e_2`` a basis normal to ``u*``, :func:`axis_basis`), then ``-h``, and,
@@ -23,9 +22,9 @@ padded with inactive rows so the QP keeps its shape between iterations (then pro
 updated and warm-started rather than rebuilt). The true merit uses every pair, so a pair left
 out that the step pushes into the margin shows up in the ratio test and the step is rejected.
 
-Feature cost. A problem's optional :class:`~cbnirl.sim.sqp.problem.FeatureCost` is no
-constraint: its value at ``q_2..q_L`` and, when linearising, its gradient ride along in
-:class:`Rows` (``cost``, ``cost_gradient``) for the QP's linear term and the merits.
+Costs. A problem's optional feature and posture costs are no constraints: their value at
+``q_2..q_L`` and, when linearising, their gradient ride along in :class:`Rows` (``cost``,
+``cost_gradient``, ``curvature``) for the QP and the merits.
 
 Collision points. A point ``(t, s)`` is the configuration ``(1 - s) q_t + s q_{t+1}``
 (:func:`collision_configs`; ``t`` 0-based): the free waypoints are the points ``(t, 0)``,
@@ -274,9 +273,9 @@ def evaluate_rows(
         Also linearise (autograd for features, the clamp's geometric Jacobian for the goal,
         MuJoCo for distances).
     known : Rows, optional
-        Rows of this same ``q`` and ``points`` evaluated before (a trial step's, accepted): the
-        collision pairs they kept are linearised without measuring the distances again (the
-        same rows as without ``known``; the measurement was a third of a linearisation).
+        Rows of this same ``q`` and ``points`` evaluated before (an accepted trial step's): the
+        collision pairs they kept are linearised without measuring the distances again, which
+        gives the same rows as without ``known``.
 
     Returns
     -------
@@ -284,11 +283,10 @@ def evaluate_rows(
         Rows in the order goal, features (waypoint by waypoint), collision (point by point).
     """
     prob, free = ctx.problem, q[1:]
-    # Values from MuJoCo's forward kinematics: the same clamp poses as pytorch-kinematics' to
-    # ~1e-8 m (tests/sim/test_ik_single.py), ~6x faster for a trajectory (0.10 against 0.65 ms
-    # for 30 configurations), and one model for the trial steps and the linearisations alike.
-    # So is the goal's Jacobian, of one configuration (mj_jacSite, 0.02 ms against
-    # pytorch-kinematics' 1.7 ms at batch 1); the features' come from pytorch-kinematics.
+    # Values and the goal's Jacobian (mj_jacSite) come from MuJoCo's forward kinematics: the
+    # same clamp poses as pytorch-kinematics' to ~1e-8 m (tests/sim/arm/test_ik_single.py),
+    # faster, and one model for trial steps and linearisations alike. The features' Jacobians
+    # come from pytorch-kinematics.
     tool = tool_kinematics(prob.kin.xml)
     p, u = tool.poses(free)
     goal_jac = tool.jacobian(free[-1])[0] if jacobian else None

@@ -1,4 +1,4 @@
-"""SQP trajectory optimisation of one leg of the arm task (DESIGN.md, "SQP planner (arm)").
+"""SQP trajectory optimisation of one arm leg (docs/architecture.md, "SQP planner (arm)").
 
 A joint-space trajectory ``q_1 .. q_L`` of the UR5e, ``q_1`` fixed at the start, minimises
 ``sum ||q_{t+1} - q_t||^2`` subject to
@@ -9,56 +9,39 @@ A joint-space trajectory ``q_1 .. q_L`` of the UR5e, ``q_1`` fixed at the start,
 * ``|f_k(q_t) - f_hat_k| <= zeta_k`` for every active feature constraint and ``t = 2..L`` (a
   side that lies outside the feature's range, e.g. ``f >= -0.1`` for a distance, is dropped);
 * signed distance ``>= margin`` for every environment pair (pipe, table) and ``>= self_margin``
-  for the arm's and tool's self pairs, at each waypoint and at extra points added between
-  waypoints by the dense check;
+  for the arm's and tool's self pairs, at each waypoint and at the collision points the dense
+  check adds between waypoints;
 * joint limits.
 
-A problem may add a cost linear in pipe features, ``sum_t c . f(q_t)``
-(:class:`FeatureCost`, ``LegProblem.feature_cost``; a learned reward's negative): it enters each
-QP by its gradient (see :mod:`cbnirl.sim.sqp.qp`) and both merits by its value. It may also pull
-the last waypoint towards a configuration, ``w ||q_L - goal_posture||^2``
-(``LegProblem.goal_posture``: the goal pose leaves the roll about the ring axis free, and the
-displacement cost alone ends the leg at the roll nearest ``q0``); that cost is quadratic, so it
-enters the QP's Hessian and both merits exactly.
+Optional costs: one linear in pipe features, ``sum_t c . f(q_t)`` (:class:`FeatureCost`, a
+learned reward's negative), enters each QP by its gradient and both merits by its value; a
+posture pull ``w ||q_L - goal_posture||^2`` chooses the roll about the ring axis that the goal
+pose leaves free (the displacement cost alone ends at the roll nearest ``q0``), and being
+quadratic it enters the QP's Hessian and both merits exactly.
 
-TrajOpt's scheme (Schulman et al. 2014), with its defaults: linearise the constraints (features
-through pytorch-kinematics by autograd, :mod:`cbnirl.sim.sqp.features`; distances through
-MuJoCo, :mod:`cbnirl.sim.arm.collision`; the goal through MuJoCo's clamp Jacobian; the
-values, at linearisations and trial steps alike, from MuJoCo's forward kinematics,
-:class:`cbnirl.sim.arm.ik_single.ToolKinematics`, which is 6x faster for a trajectory and agrees to
-~1e-8 m), solve one QP in a box trust region, accept the
-step if the true improvement of the l1 merit ``cost + mu * sum(violations)`` is at least 0.25 of
-the model's (then the box grows x1.5) and shrink the box x0.1 otherwise; when the model promises
-no more improvement and constraints are still violated, multiply mu by 10, at most 3 times
-over the leg (TrajOpt: 5; ``SQPConfig.mu_increases``).
-
-The constraints are linearised as rows ``g(x) <= 0`` in :mod:`cbnirl.sim.sqp.rows`; they enter
-the QP as l1 penalties on slacks shared within groups of rows, :mod:`cbnirl.sim.sqp.qp` (which
-also holds the merit and the proxsuite solver); the data types (:class:`LegProblem`,
-:class:`FeatureConstraint`, :class:`SQPConfig`, :class:`SQPResult`) live in
-:mod:`cbnirl.sim.sqp.problem` and are re-exported here.
-
-Second-order correction. Stepping along the goal manifold leaves a second-order goal residual
-that the l1 merit (weighted by mu) punishes more than the step saves (the Maratos effect): the
-trust region then shrinks and grows in cycles, about 60 linearisations on the straight-pipe
-leg. A rejected step is retried once with its last waypoint corrected back onto the linearised
-goal (:func:`goal_correction`), which brings that leg to ~14 linearisations.
+TrajOpt's scheme (Schulman et al. 2014), with its defaults: linearise the constraints
+(:mod:`cbnirl.sim.sqp.rows`), solve one QP in a box trust region (:mod:`cbnirl.sim.sqp.qp`),
+accept the step if the true improvement of the l1 merit ``cost + mu * sum(violations)`` is at
+least 0.25 of the model's (then the box grows x1.5) and shrink the box x0.1 otherwise; when the
+model promises no more improvement and constraints are still violated, multiply mu by 10, at
+most ``SQPConfig.mu_increases`` times over the leg. A rejected step is retried once with a
+second-order correction of its goal residual (:func:`goal_correction`). The data types
+(:class:`LegProblem`, :class:`FeatureConstraint`, :class:`SQPConfig`, :class:`SQPResult`) live
+in :mod:`cbnirl.sim.sqp.problem` and are re-exported here.
 
 An accepted trial step's rows are kept with the state: the next linearisation, at the same
-trajectory, takes the collision pairs they found and computes only their gradients (the same
-rows; measuring the distances again was a third of a linearisation), and the checks after the
-loop read them instead of evaluating the trajectory again.
+trajectory, reuses the collision pairs they found and computes only their gradients (distance
+queries are a large share of a linearisation), and the checks after the loop read them instead
+of evaluating the trajectory again.
 
 Tolerances: 1e-4 for the goal (m, and axis components) and the features; 1e-3 m for collision
 rows (a millimetre inside a 1 cm margin is still clear, and the closest pair can switch between
-iterations, which makes the last fraction of a millimetre slow; the converged straight-pipe
-legs measured no collision violation at all).
+iterations, which makes the last fraction of a millimetre slow).
 
 Between waypoints. After convergence the trajectory is checked densely (every ``dense_step``
 rad of the largest joint motion) with :meth:`ArmScene.in_collision`. Each segment with a
-colliding sample gets a collision point at its worst sample, at the configuration
-``(1 - s) q_t + s q_{t+1}``: its rows' gradient splits between the two waypoints as ``1 - s``
-and ``s``; then the optimisation continues (at most ``dense_rounds`` times).
+colliding sample gets a collision point at its worst sample (see :mod:`cbnirl.sim.sqp.rows`),
+and the optimisation continues (at most ``dense_rounds`` times).
 
 Threads: call ``torch.set_num_threads(1)`` on a busy machine; it also sets proxsuite's OpenMP
 threads (see :mod:`cbnirl.sim.sqp.qp`).

@@ -1,4 +1,5 @@
-"""Roadmaps in the 5D tool-pose space about a pipe world's guidance path.
+"""Roadmaps in the 5D tool-pose space about a tool-pose world's guidance path (a pipe world or a
+pegboard world: :class:`~cbnirl.sim.tool.world.ToolWorld`).
 
 States are pose vectors (:mod:`cbnirl.sim.tool.space`) drawn from a mixture:
 
@@ -32,8 +33,9 @@ from tqdm.auto import tqdm
 
 from cbnirl.sim.errors import RoadmapError
 from cbnirl.sim.geometry import arc_length, resample_path
-from cbnirl.sim.pipe.world import TOOL_FEATURES, PipeWorld
+from cbnirl.sim.tool.centerline import TOOL_FEATURES
 from cbnirl.sim.tool.space import embed, split, unit
+from cbnirl.sim.tool.world import ToolWorld
 
 
 @dataclass(frozen=True)
@@ -118,7 +120,7 @@ def _normal_offsets(t: np.ndarray, sigma: float, rng: np.random.Generator) -> np
     return v - np.einsum("ij,ij->i", v, t)[:, None] * t
 
 
-def _along_line(world: PipeWorld, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _along_line(world: ToolWorld, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Centre-line points and tangents at arc lengths ``s`` (extended straight past the ends)."""
     line, tang = world.pipe.centerline, world.tangents
     arc = arc_length(line)
@@ -129,7 +131,7 @@ def _along_line(world: PipeWorld, s: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return c, t
 
 
-def _tube(world: PipeWorld, cfg: ToolRoadmapConfig, rng, n: int) -> np.ndarray:
+def _tube(world: ToolWorld, cfg: ToolRoadmapConfig, rng, n: int) -> np.ndarray:
     length = world.pipe.length
     s = rng.uniform(-0.1 * length, length, n)
     c, t = _along_line(world, s)
@@ -138,7 +140,7 @@ def _tube(world: PipeWorld, cfg: ToolRoadmapConfig, rng, n: int) -> np.ndarray:
     return embed(p, u, world.weight)
 
 
-def _guided(world: PipeWorld, cfg: ToolRoadmapConfig, rng, n: int) -> np.ndarray:
+def _guided(world: ToolWorld, cfg: ToolRoadmapConfig, rng, n: int) -> np.ndarray:
     guide = world.guidance
     arc = arc_length(guide)
     at = rng.uniform(0.0, arc[-1], n)
@@ -149,13 +151,13 @@ def _guided(world: PipeWorld, cfg: ToolRoadmapConfig, rng, n: int) -> np.ndarray
     return embed(p, u, world.weight)
 
 
-def _uniform(world: PipeWorld, cfg: ToolRoadmapConfig, rng, n: int) -> np.ndarray:
+def _uniform(world: ToolWorld, cfg: ToolRoadmapConfig, rng, n: int) -> np.ndarray:
     pts = split(world.guidance, world.weight)[0]
     lo, hi = pts.min(axis=0) - cfg.padding, pts.max(axis=0) + cfg.padding
     return embed(rng.uniform(lo, hi, (n, 3)), rng.normal(size=(n, 3)), world.weight)
 
 
-def draw_samples(world: PipeWorld, cfg: ToolRoadmapConfig, rng, n: int) -> np.ndarray:
+def draw_samples(world: ToolWorld, cfg: ToolRoadmapConfig, rng, n: int) -> np.ndarray:
     """``n`` raw samples of the mixture (collision not yet filtered), ``(n, 6)``."""
     kind = rng.choice(3, size=n, p=_mixture(cfg))
     out = np.empty((n, 6))
@@ -171,7 +173,7 @@ def _mixture(cfg: ToolRoadmapConfig) -> np.ndarray:
     )
 
 
-def _kept(world: PipeWorld, cfg: ToolRoadmapConfig, rng, n: int) -> tuple[np.ndarray, ...]:
+def _kept(world: ToolWorld, cfg: ToolRoadmapConfig, rng, n: int) -> tuple[np.ndarray, ...]:
     """``n`` samples after the collision filter, with their collision flags."""
     states, hits = [], []
     total = 0
@@ -205,7 +207,7 @@ def _start_component(nb: np.ndarray) -> np.ndarray:
     return labels == labels[0]
 
 
-def guidance_chain(world: PipeWorld, d_max: float) -> np.ndarray:
+def guidance_chain(world: ToolWorld, d_max: float) -> np.ndarray:
     """The guidance path resampled every ``d_max / 2`` (start first, goal last)."""
     guide = world.guidance
     n = max(2, int(np.ceil(arc_length(guide)[-1] / (0.5 * d_max))) + 1)
@@ -215,7 +217,7 @@ def guidance_chain(world: PipeWorld, d_max: float) -> np.ndarray:
 
 
 def build_tool_roadmap(
-    world: PipeWorld, config: ToolRoadmapConfig | None = None, progress: bool = True
+    world: ToolWorld, config: ToolRoadmapConfig | None = None, progress: bool = True
 ) -> ToolRoadmap:
     """Sample a strongly connected tool-pose roadmap; state 0 is the start, state 1 the goal.
 

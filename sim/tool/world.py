@@ -6,21 +6,52 @@ Both lead a free-floating tool along a pipe's centre line (the pipe itself, or t
 axis) in the 5D tool-pose space (:mod:`cbnirl.sim.tool.space`) and ask a MuJoCo scene for
 contacts, so the poses on the line, the features, the contact checks along moves, the JSON form
 and the checks of a given start and weight are the same code for both (:class:`ToolWorld`,
-:func:`world_start`, :func:`world_fields`).
+:func:`world_start`, :func:`world_fields`), as are the table both stand above and the reading of
+their obstacles' JSON files (:func:`read_json_file`).
 """
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Callable
 from functools import cached_property
+from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 
 from cbnirl.sim.errors import InputError
-from cbnirl.sim.pipe.tube import centerline_tangents, pipe_features
+from cbnirl.sim.tool.centerline import centerline_tangents, pipe_features
 from cbnirl.sim.tool.space import ORIENTATION_WEIGHT, embed, interpolate, split
+
+TABLE_TOP = 0.0  # the arm's base sits on the table top (z = 0 of the base frame)
+TABLE_CLEARANCE = 0.02  # metres an obstacle keeps above the table top
+
+
+def read_json_file(path: str | Path, error: type[InputError]) -> Any:
+    """The JSON content of a pipe or pegboard file, not yet validated.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The file.
+    error : type[InputError]
+        The error class of what the file holds (:class:`~cbnirl.sim.errors.PipeError`,
+        :class:`~cbnirl.sim.peg.board.PegboardError`).
+
+    Raises
+    ------
+    InputError
+        Of class ``error``, on field ``"<file>"``: no such file, or not valid JSON.
+    """
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise error(str(path), "<file>", "no such file") from None
+    except json.JSONDecodeError as exc:
+        raise error(str(path), "<file>", f"not valid JSON ({exc})") from None
 
 
 def parse_start(value: Any, weight: float, source: str, error: type[InputError]) -> np.ndarray:
@@ -100,7 +131,7 @@ def world_fields(
         Of class ``error``, on field ``"type"``: not a JSON object of ``world``'s type with its
         obstacle.
     """
-    kind, part = world.json_type, world.json_part
+    kind, part = world.kind, world.json_part
     if not isinstance(data, dict) or data.get("type") != kind or part not in data:
         raise error(source, "type", f"expected a {kind} world {{'type': '{kind}', '{part}': ...}}")
     return data[part], data.get("start"), data.get("orientation_weight", ORIENTATION_WEIGHT)
@@ -110,15 +141,16 @@ class ToolWorld:
     """The part of a tool-pose world that follows from its centre line and its scene.
 
     A world mixes this into a frozen dataclass with the fields ``start`` ``(6,)``, ``weight`` and
-    ``name``, and provides ``pipe`` (the :class:`~cbnirl.sim.pipe.tube.Pipe` whose centre line the
-    task follows), ``scene`` (with ``in_collision(positions, axes)``) and the class attributes
-    below.
+    ``name``, and provides ``pipe`` (the :class:`~cbnirl.sim.tool.centerline.Pipe` whose centre
+    line the task follows), ``scene`` (with ``in_collision(positions, axes)``), ``guidance`` and
+    the class attributes below. It then answers :class:`cbnirl.sim.registry.World`.
     """
 
     # How finely moves are checked for contact depends on the tool's clearance, so each world
-    # sets its own; the JSON type and the name of the field holding the obstacle differ too.
+    # sets its own; the world's type and the name of the field holding the obstacle differ too.
+    kind: ClassVar[str]  # the world's type (cbnirl.sim.registry.World), "type" in to_dict
+    feature_names: ClassVar[tuple[str, ...]]  # names of the features' columns
     edge_step: ClassVar[float]  # pose-metric distance between contact checks along a move
-    json_type: ClassVar[str]  # "type" in to_dict
     json_part: ClassVar[str]  # the field (and to_dict key) holding the obstacle
 
     @cached_property
@@ -173,15 +205,15 @@ class ToolWorld:
         return np.column_stack([geo, hit.astype(float)])
 
     def geometry_features(self, positions: np.ndarray, axes: np.ndarray) -> np.ndarray:
-        """``(n, 4)`` pipe features (:func:`~cbnirl.sim.pipe.tube.pipe_features`) of the poses'
-        positions and axes, about the centre line and the start."""
+        """``(n, 4)`` pipe features (:func:`~cbnirl.sim.tool.centerline.pipe_features`) of the
+        poses' positions and axes, about the centre line and the start."""
         return pipe_features(self.pipe, positions, axes, self.start_position)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON form, readable by the world's ``*_from_dict``."""
         p, u = split(self.start, self.weight)
         return {
-            "type": self.json_type,
+            "type": self.kind,
             "name": self.name,
             self.json_part: getattr(self, self.json_part).to_dict(),
             "start": [*p.tolist(), *u.tolist()],

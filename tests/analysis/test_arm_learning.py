@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import pytest
 
-from cbnirl.analysis.cli.arm import ARM_TEMPERING, parse_tempering
 from cbnirl.analysis.diagnostics import diagnose
+from cbnirl.analysis.jobs.arm_fit import ARM_BETAS
 from cbnirl.analysis.jobs.arm_predict import pipe_predict_config, predict_pipe_run
 from cbnirl.analysis.jobs.fit import fit_world
 from cbnirl.analysis.store.run import mode_dict, run_tree
@@ -25,7 +25,7 @@ def _fit(method: str, scale: float):
         eta=0.001,
         warmup=max(100, int(500 * scale)),
         samples=int(3000 * scale),
-        tempering=parse_tempering(ARM_TEMPERING),  # as `cbnirl arm fit` does
+        tempering=ARM_BETAS,  # as `cbnirl arm fit` does
     )
     return fit_world(load_pipe_world("straight"), None, arm_problem_config(), cfg, progress=False)
 

@@ -133,7 +133,8 @@ def test_stretch_helper() -> None:
 
 
 def test_demonstration_band_links_its_subgoals(prepared) -> None:
-    # DESIGN.md: roadmap density must keep every constraint band of the demonstration connected.
+    # docs/architecture.md, "Roadmap": the roadmap's density must keep every constraint band of
+    # the demonstration connected.
     prep, _ = prepared
     p, visited = prep.problem, prep.demo.visited
     idx = np.rint(np.linspace(0, len(visited) - 1, len(p.feature_grid))).astype(int)

@@ -111,6 +111,14 @@ def test_run_dir_that_is_not_a_run_exits_2(tmp_path, capsys) -> None:
     assert not out.exists()
 
 
+def test_the_method_choices_are_the_registrys(tmp_path, capsys) -> None:
+    from cbnirl.analysis.methods import arm_plan_methods
+
+    out = tmp_path / "plans.json"
+    assert _plan("--pipe", "straight", "--method", "astar", "--out", str(out)) == 2
+    assert f"expected one of {', '.join(arm_plan_methods())}" in capsys.readouterr().err
+
+
 def test_2d_run_is_not_an_arm_run(tmp_path, capsys) -> None:
     run = tmp_path / "run2d"
     fit = ["fit", "--world", "semicircle", "--n-states", "800", "--chains", "1", "--warmup",
@@ -149,7 +157,7 @@ def test_summary_of_records() -> None:
     assert (s["successes"], s["n"], s["median_seconds"], s["legs"]) == (1, 3, 4.0, 4)
     assert s["median_leg_sqp_seconds"] == 2.25
     assert s["failures"] == {"leg 2 (band): not converged (iteration limit)": 2}
-    assert s["widened"] == 0  # records from before the widening have no scales
+    assert s["widened"] == 0  # records without leg_zeta_scale count as not widened
     wide = {**rec, "leg_zeta_scale": [1.0, 1.5]}
     failed_wide = {**bad, "leg_zeta_scale": [1.5]}  # only successes count
     assert (

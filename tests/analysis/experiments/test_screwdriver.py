@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from cbnirl.analysis.experiments.screwdriver import (
-    ARM_TEMPERING,
     COAXIAL_ANGLE,
     LEG_RULE,
     fit_peg,
@@ -17,6 +16,7 @@ from cbnirl.analysis.experiments.screwdriver import (
     replay_on_roadmap,
     summarise,
 )
+from cbnirl.analysis.jobs.arm_fit import ARM_BETAS
 from cbnirl.analysis.store.run import mode_dict
 from cbnirl.inference.replay.predict import PredictConfig, Prediction, count_collisions
 from cbnirl.inference.replay.task import LearnedPartition, LearnedTask, task_from_mode
@@ -93,7 +93,7 @@ def test_the_shared_roadmap_replays_as_predict_pipe_does(world) -> None:
 def test_cbnirl_learns_the_coaxial_insertion_and_bnirl_no_constraint(slow_scale: float) -> None:
     def fit(method: str):
         cfg = FitConfig(method=method, eta=0.001, warmup=max(100, int(500 * slow_scale)),
-                        samples=int(3000 * slow_scale), tempering=ARM_TEMPERING)  # fmt: skip
+                        samples=int(3000 * slow_scale), tempering=ARM_BETAS)  # fmt: skip
         return fit_peg("train", cfg)
 
     run = fit("cbnirl-subsets")

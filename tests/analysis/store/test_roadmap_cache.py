@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 import cbnirl.analysis.store.roadmap_cache as rc
-from cbnirl.analysis.cli.main import main
+from cbnirl.analysis.jobs.arm_fit import arm_fit_config, fit_arm
 from cbnirl.analysis.jobs.arm_plan import initial_poses, plan_initial_poses
+from cbnirl.analysis.store.run import save_run
 from cbnirl.sim.pipe.world import load_pipe_world
 from cbnirl.sim.tool.roadmap import ToolRoadmapConfig, build_tool_roadmap
 
@@ -78,10 +79,6 @@ def test_an_unreadable_file_is_rebuilt_with_a_warning(world, built, tmp_path) ->
     _same(rc.load_roadmap(path), built)
 
 
-TINY = ["--n-states", "2000", "--chains", "1", "--warmup", "20", "--samples", "40",
-        "--no-progress"]  # fmt: skip
-
-
 def _plans(result: dict) -> list[dict]:
     drop = ("seconds", "plan_seconds", "leg_sqp_seconds")
     return [{k: v for k, v in pose.items() if k not in drop} for pose in result["poses"]]
@@ -89,7 +86,8 @@ def _plans(result: dict) -> list[dict]:
 
 def test_plans_with_the_cache_equal_plans_without(tmp_path) -> None:
     run = tmp_path / "run"
-    assert main(["arm", "fit", "--pipe", "straight", *TINY, "--out", str(run)]) == 0
+    cfg = arm_fit_config(chains=1, warmup=20, samples=40)  # `arm fit`'s, tiny
+    save_run(fit_arm(load_pipe_world("straight"), None, cfg, 2000, progress=False), run)
     cache = tmp_path / "roadmaps"
     args = (str(run), "bend90", 2, 0)
     plain = plan_initial_poses(*args, "learned", [1], 1500)

@@ -19,15 +19,14 @@ from cbnirl.inference.baselines.arm_maxent import (
     plan_maxent,
 )
 from cbnirl.inference.baselines.maxent import MaxEntConfig, fit_maxent
-from cbnirl.inference.planning import plan as arm_plan
-from cbnirl.inference.planning.plan import TaskPlan, plan_far_end
+from cbnirl.inference.planning import TaskPlan, plan_far_end, solve
 from cbnirl.inference.tool_problem import arm_problem_config, prepare_pipe
 from cbnirl.sim.arm.ik import solve_ik
 from cbnirl.sim.arm.kinematics import ArmKinematics
 from cbnirl.sim.arm.scene import HOME_Q, ArmScene
-from cbnirl.sim.pipe.tube import PIPE_FEATURES
 from cbnirl.sim.pipe.world import TOOL_FEATURES, load_pipe_world
 from cbnirl.sim.sqp.solver import LegProblem
+from cbnirl.sim.tool.centerline import PIPE_FEATURES
 from cbnirl.sim.tool.roadmap import ToolRoadmapConfig
 from cbnirl.sim.tool.space import split
 
@@ -105,7 +104,7 @@ def test_plan_from_the_default_start(reward, start) -> None:
 
 def test_legs_are_to_plus_humans_with_the_cost(reward, start, monkeypatch) -> None:
     # Every SQP leg TO + MaxEnt asks for is TO + Human's, field by field, but the cost; with the
-    # weight 0 that cost is zero, which plans exactly as none (tests/sim/test_sqp_feature_cost).
+    # weight 0 that cost is zero, which plans exactly as none (tests/sim/sqp/test_feature_cost.py).
     # The legs are recorded, not planned, and fail, so that every initial guess is asked for.
     world, scene, kin, q0 = start
     asked: list[LegProblem] = []
@@ -115,7 +114,7 @@ def test_legs_are_to_plus_humans_with_the_cost(reward, start, monkeypatch) -> No
         q = np.tile(problem.q0, (problem.n_waypoints, 1))
         return SimpleNamespace(q=q, success=False, reason="not planned")
 
-    monkeypatch.setattr(arm_plan, "plan_leg", record)
+    monkeypatch.setattr(solve, "plan_leg", record)
     human = plan_far_end(world, q0, scene=scene, kin=kin)
     n = len(asked)
     plan = plan_maxent(world, q0, reward, scene=scene, kin=kin, weight=0.3)

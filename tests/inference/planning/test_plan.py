@@ -8,7 +8,7 @@ import pytest
 
 from cbnirl.analysis.jobs.fit import fit_world
 from cbnirl.analysis.jobs.predict import run_task
-from cbnirl.inference.planning.plan import (
+from cbnirl.inference.planning import (
     LegSpec,
     PlanConfig,
     leg_specs,
@@ -23,9 +23,9 @@ from cbnirl.inference.tool_problem import arm_problem_config
 from cbnirl.sim.arm.initial_poses import sample_initial_poses
 from cbnirl.sim.arm.kinematics import ArmKinematics
 from cbnirl.sim.arm.scene import ArmScene
-from cbnirl.sim.pipe.tube import pipe_features
 from cbnirl.sim.pipe.world import load_pipe_world, pipe_world
 from cbnirl.sim.sqp.solver import FeatureConstraint
+from cbnirl.sim.tool.centerline import pipe_features
 from cbnirl.sim.tool.roadmap import ToolRoadmapConfig
 from cbnirl.sim.tool.space import split
 
@@ -132,7 +132,8 @@ def test_split_leg_cuts_long_bands_on_replay_states(n: int) -> None:
 
 
 def test_band_init_uses_the_replay_where_a_constraint_holds_or_out_of_the_pipe(task, start) -> None:
-    from cbnirl.inference.planning.plan import _initial, in_pipe
+    from cbnirl.inference.planning.guesses import initial_guess
+    from cbnirl.inference.planning.legs import in_pipe
     from cbnirl.inference.replay.tool import predict_pipe
     from cbnirl.sim.arm.ik import tool_forward
 
@@ -145,17 +146,17 @@ def test_band_init_uses_the_replay_where_a_constraint_holds_or_out_of_the_pipe(t
         n = waypoints(spec, cfg)
         # A free leg that starts in the pipe gets TrajOpt's straight line: no roadmap path.
         inside = spec._replace(learned=False, outside=0)
-        assert _initial(kin, world, None, inside, q0, cfg, "band", False) is None
-        guess = _initial(kin, world, None, spec, q0, cfg, "band", False)
+        assert initial_guess(kin, world, None, inside, q0, cfg, "band", False) is None
+        guess = initial_guess(kin, world, None, spec, q0, cfg, "band", False)
         if spec.learned and guess is not None:
             assert guess.shape == (n, 6)
             np.testing.assert_allclose(guess[0], q0)
-        assert _initial(kin, world, None, spec, q0, cfg, "line", False) is None
+        assert initial_guess(kin, world, None, spec, q0, cfg, "line", False) is None
     # The first (approach) leg: the replay up to the pipe, then the line to the goal.
     first = specs[0]._replace(learned=False)
     assert first.outside >= 2
     assert not in_pipe(world.features(first.path[: first.outside])).any()
-    guess = _initial(kin, world, None, first, q0, cfg, "band", False)
+    guess = initial_guess(kin, world, None, first, q0, cfg, "band", False)
     assert guess is not None and guess.shape == (waypoints(first, cfg), 6)
     p, u = tool_forward(kin, guess[-1:])
     goal_p, goal_u = split(first.goal, world.weight)
@@ -165,7 +166,7 @@ def test_band_init_uses_the_replay_where_a_constraint_holds_or_out_of_the_pipe(t
     from cbnirl.sim.arm.joint_rrt import segment_free
 
     scene = ArmScene(world.pipe)
-    guess = _initial(kin, world, scene, first, q0, cfg, "rrt", False)
+    guess = initial_guess(kin, world, scene, first, q0, cfg, "rrt", False)
     assert guess is not None and guess.shape == (cfg.max_waypoints, 6)
     np.testing.assert_allclose(guess[0], q0)
     assert all(segment_free(scene, a, b) for a, b in zip(guess[:-1], guess[1:], strict=True))
@@ -175,7 +176,7 @@ def test_band_init_uses_the_replay_where_a_constraint_holds_or_out_of_the_pipe(t
 
 
 def test_in_pipe_is_the_pipe_through_the_ring() -> None:
-    from cbnirl.inference.planning.plan import RING_HOLE, _outside, in_pipe
+    from cbnirl.inference.planning.legs import RING_HOLE, _outside, in_pipe
 
     rng = np.random.default_rng(3)
     f = np.column_stack([rng.uniform(-0.5, 1.5, 200), rng.uniform(0, 1, 200),
@@ -187,7 +188,7 @@ def test_in_pipe_is_the_pipe_through_the_ring() -> None:
 
 
 def test_threaded_allows_the_far_ends_tolerance_not_more() -> None:
-    from cbnirl.inference.planning.plan import is_threaded
+    from cbnirl.inference.planning import is_threaded
     from cbnirl.sim.arm.ik import track_poses
     from cbnirl.sim.arm.scene import HOME_Q
 
@@ -210,7 +211,7 @@ def test_threaded_allows_the_far_ends_tolerance_not_more() -> None:
 
 
 def test_guesses_retry_learned_first_and_approach_legs_only() -> None:
-    from cbnirl.inference.planning.plan import guesses, is_approach
+    from cbnirl.inference.planning import guesses, is_approach
 
     path = np.zeros((3, 6))
     free = LegSpec("goal", path[-1], (), path, outside=2)  # an approach: mostly outside
@@ -235,7 +236,8 @@ def test_guesses_retry_learned_first_and_approach_legs_only() -> None:
 
 
 def test_home_branch_guesses_also_pull_the_legs_end_there(task, start, monkeypatch) -> None:
-    from cbnirl.inference.planning import plan as arm_plan
+    from cbnirl.inference.planning import solve
+    from cbnirl.inference.planning.guesses import home_ik
     from cbnirl.inference.replay.tool import predict_pipe
 
     world, q0 = start
@@ -245,9 +247,9 @@ def test_home_branch_guesses_also_pull_the_legs_end_there(task, start, monkeypat
     kin, cfg = ArmKinematics(), PlanConfig()
     scene = ArmScene(world.pipe)
     asked = []  # every guess fails (no SQP is run): all of them are asked for
-    monkeypatch.setattr(arm_plan, "plan_leg", lambda problem, config: _failed(asked, problem))
-    arm_plan._plan_spec(spec, world, q0, cfg, scene, kin, last=False, approach=False, first=True)
-    home = arm_plan._home_ik(kin, world, spec, q0)
+    monkeypatch.setattr(solve, "plan_leg", lambda problem, config: _failed(asked, problem))
+    solve._plan_spec(spec, world, q0, cfg, scene, kin, last=False, approach=False, first=True)
+    home = home_ik(kin, world, spec, q0)
     assert home is not None
     postures = {p.goal_posture is not None for p in asked}
     assert postures == {True, False}
@@ -258,11 +260,11 @@ def test_home_branch_guesses_also_pull_the_legs_end_there(task, start, monkeypat
     assert len(asked) == 4  # band, line, home, rrt: none the same as another
     # On the home branch's retry, every guess of the approach is pulled there.
     asked.clear()
-    arm_plan._plan_spec(spec, world, q0, cfg, scene, kin, last=False, approach=True, first=True)
+    solve._plan_spec(spec, world, q0, cfg, scene, kin, last=False, approach=True, first=True)
     assert asked and all(p.goal_posture is not None for p in asked)
     asked.clear()
     no_pull = PlanConfig(posture_weight=0.0)
-    arm_plan._plan_spec(spec, world, q0, no_pull, scene, kin, last=False, approach=True, first=True)
+    solve._plan_spec(spec, world, q0, no_pull, scene, kin, last=False, approach=True, first=True)
     assert all(p.goal_posture is None for p in asked)
 
 
@@ -277,7 +279,7 @@ def _failed(asked, problem):
 def test_a_band_leg_that_fails_is_planned_again_widened(task, start, monkeypatch) -> None:
     """A banded leg whose SQP fails from a guess is planned from the same guess with every zeta
     times ``widen`` before the next guess; the plan's leg records the scale and the band held."""
-    from cbnirl.inference.planning import plan as arm_plan
+    from cbnirl.inference.planning import solve
     from cbnirl.inference.replay.tool import predict_pipe
     from cbnirl.sim.sqp.solver import SQPResult
 
@@ -294,18 +296,18 @@ def test_a_band_leg_that_fails_is_planned_again_widened(task, start, monkeypatch
         q = problem.initial if problem.initial is not None else np.tile(q0, (4, 1))
         return SQPResult(q, ok, None, ok, 1, 1, 0.0, 0.0, "" if ok else "stalled", 1.0, 0, None)
 
-    monkeypatch.setattr(arm_plan, "plan_leg", wide_enough)
+    monkeypatch.setattr(solve, "plan_leg", wide_enough)
     scene, kin = ArmScene(world.pipe), ArmKinematics()
-    result, scale = arm_plan._plan_spec(spec, world, q0, PlanConfig(), scene, kin, False, False)
+    result, scale = solve._plan_spec(spec, world, q0, PlanConfig(), scene, kin, False, False)
     assert result.success and scale == 1.5
     np.testing.assert_allclose(asked[0], zetas)  # first as learned, then widened
     np.testing.assert_allclose(asked[1], 1.5 * zetas)
     assert len(asked) == 2  # the widened try succeeded: no other guess
-    plan = arm_plan.plan_specs([spec], world, q0, PlanConfig(), scene, kin)
+    plan = solve.plan_specs([spec], world, q0, PlanConfig(), scene, kin)
     assert plan.legs[0].zeta_scale == 1.5
     np.testing.assert_allclose([c.zeta for c in plan.legs[0].constraints], 1.5 * zetas)
     asked.clear()  # widen=1: never widened, every guess fails
-    result, scale = arm_plan._plan_spec(
+    result, scale = solve._plan_spec(
         spec, world, q0, PlanConfig(widen=1.0), scene, kin, False, False
     )
     assert not result.success and scale == 1.0
@@ -313,7 +315,7 @@ def test_a_band_leg_that_fails_is_planned_again_widened(task, start, monkeypatch
     # A free leg is never widened (it has no band): one SQP run per guess.
     asked.clear()
     free = spec._replace(constraints=())
-    arm_plan._plan_spec(free, world, q0, PlanConfig(), scene, kin, False, False)
+    solve._plan_spec(free, world, q0, PlanConfig(), scene, kin, False, False)
     assert all(z.size == 0 for z in asked)
     with pytest.raises(ValueError, match="widen"):
         PlanConfig(widen=0.5).validate()

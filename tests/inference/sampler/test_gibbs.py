@@ -12,8 +12,8 @@ import pytest
 from numpyro.infer import MCMC
 from numpyro.infer.util import log_density
 
+from cbnirl.inference.sampler.blocks import block_theta
 from cbnirl.inference.sampler.gibbs import (
-    _block_theta,
     log_joint,
     loglik_table,
     make_config,
@@ -232,7 +232,8 @@ def test_sampler_matches_exact_posterior(family: str) -> None:
     )
     mcmc.run(jax.random.PRNGKey(11), data, hyper)
     q_part, q_obs0 = _sampled_marginals(mcmc, data)
-    # Measured: ~0.007 for the correct kernel, 0.037 when CRP counts include z_i itself.
+    # 0.02 separates the correct kernel (total variation about 0.007) from one whose CRP counts
+    # include z_i itself (about 0.04).
     assert _tv(p_part, q_part) < 0.02
     assert _tv(p_obs0, q_obs0) < 0.02
 
@@ -240,8 +241,6 @@ def test_sampler_matches_exact_posterior(family: str) -> None:
 @pytest.mark.parametrize("family", sorted(FAMILIES))
 def test_block_theta_draws_follow_its_conditional(family: str) -> None:
     """Block 2 draws (pattern, m) from its marginal, then g: the pair is the exact joint."""
-    from cbnirl.inference.sampler.gibbs import _block_theta, sweep_arrays
-
     fam, discount = FAMILIES[family]
     data, hyper, rng = _problem(8, fam, 5, 3, 2, discount, num_slots=3)
     cfg = make_config(data, hyper)
@@ -254,7 +253,7 @@ def test_block_theta_draws_follow_its_conditional(family: str) -> None:
     )
     n = 200_000
     u = jax.random.uniform(jax.random.PRNGKey(3), (n, 2, cfg.num_slots))
-    draw = jax.vmap(lambda uu: _block_theta(z, arrays, cfg, uu, 1.0)[0])(u)
+    draw = jax.vmap(lambda uu: block_theta(z, arrays, cfg, uu, 1.0)[0])(u)
     pattern = (
         (np.asarray(draw["c"]) * 2 ** np.arange(cfg.num_switches)).sum(-1)
         if (cfg.num_switches)
@@ -354,8 +353,8 @@ def _moves_only(data, hyper, n_draws: int, seed: int, lik_beta: float = 1.0):
     def sweep(z, key):
         k_sm, k_th = jax.random.split(key)
         z, n_acc = split_merge_moves(z, k_sm, arrays, cfg, 1, lik_beta)
-        latent, _, _ = _block_theta(z, arrays, cfg, jax.random.uniform(k_th, (2, cfg.num_slots)),
-                                    1.0, lik_beta)  # fmt: skip
+        latent, _, _ = block_theta(z, arrays, cfg, jax.random.uniform(k_th, (2, cfg.num_slots)),
+                                   1.0, lik_beta)  # fmt: skip
         return z, (latent, n_acc)
 
     z0 = jnp.zeros(cfg.num_obs, jnp.int32)

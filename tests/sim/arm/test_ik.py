@@ -119,7 +119,7 @@ def test_posture_keeps_the_tolerance_and_pulls_towards_the_posture(kin, scene, s
     both = plain.success & pulled.success
     near_plain = posture_distance(plain.q[both], HOME_Q).mean()
     near_pulled = posture_distance(pulled.q[both], HOME_Q).mean()
-    assert near_pulled < near_plain - 0.1  # measured: 2.99 -> 2.73 rad (home), 4.30 -> 4.04
+    assert near_pulled < near_plain - 0.1
 
 
 def test_posture_leaves_a_start_at_the_target_alone(kin) -> None:

@@ -81,7 +81,7 @@ def test_track_poses_runs_on_mujoco_and_falls_back_to_torch_for_restarts(kin) ->
         q_prev = r.q[0] if r.success[0] else q_prev
     assert ok_fast.all() and ok_fast.tolist() == ok_ref
     np.testing.assert_allclose(fast, np.array(ref), atol=1e-6)
-    # solve_ik's arguments are accepted as before (rng draws only restarts).
+    # solve_ik's other arguments are accepted too (rng draws only restarts).
     again, _ = ik.track_poses(kin, p, u, HOME_Q, posture=posture, rng=np.random.default_rng(1))
     np.testing.assert_array_equal(again, fast)
     slow, ok_slow = ik.track_poses(kin, p, u, HOME_Q, posture=posture, restarts=1)

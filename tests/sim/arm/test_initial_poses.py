@@ -43,10 +43,9 @@ def test_poses_are_free_reachable_and_repeatable(name: str) -> None:
         links = [scene.model.body(f"link{i}").id for i in range(2, 7)]
         assert (scene.data.xpos[links, 2] > 0).all()  # the arm above the table's top
     # Tool down (the flange's z axis, from flange to clamp, points below the horizon: the
-    # handle stands above the ring) for every pose; the first IK cut had it for about half.
+    # handle stands above the ring) for every pose.
     kin = ArmKinematics()
     assert (kin.forward(poses.q).numpy()[:, 2, 2] < 0).all()
-    # Measured 1.6 rad on average (the first cut: 2.9 to 3.0).
     assert posture_distance(poses.q, home_posture(kin, u)).mean() < 2.2
 
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cbnirl.inference.planning.plan import dense_path
+from cbnirl.inference.planning import dense_path
 from cbnirl.sim.arm.joint_rrt import PERIODIC, TAU, connect, nearest_turn, shortcut, wrapped_delta
 from cbnirl.sim.arm.scene import HOME_Q, ArmScene
 from cbnirl.sim.arm.ur5e import UR5E_LIMITS

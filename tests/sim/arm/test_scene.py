@@ -79,7 +79,7 @@ def test_clamp_pushed_into_the_table_collides(scene, kin) -> None:
 
 def test_no_link_passes_under_the_table(scene) -> None:
     # Shoulder lifted down, elbow folded back up: the elbow is 0.2-0.3 m under the table's top
-    # (a configuration IK reaches: a thin table slab let such arms count as collision free).
+    # (a configuration IK reaches, which a thin table slab would count as collision free).
     rng = np.random.default_rng(11)
     for _ in range(5):
         q = np.array([rng.uniform(-np.pi, np.pi), rng.uniform(1.1, 1.4), -2.2, -1.8, 0.4, 2.1])

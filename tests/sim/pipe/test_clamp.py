@@ -5,15 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cbnirl.sim.pipe.clamp import (
-    CLAMP_RADIUS,
-    CLAMP_SEGMENTS,
-    CLAMP_TUBE,
-    ClampPipeScene,
-    axis_quat,
-    axis_quats,
-)
+from cbnirl.sim.pipe.clamp import CLAMP_RADIUS, CLAMP_SEGMENTS, CLAMP_TUBE, ClampPipeScene
 from cbnirl.sim.pipe.tube import builtin_pipe
+from cbnirl.sim.tool.scene import axis_quat, axis_quats
 
 
 @pytest.fixture(scope="module")

@@ -7,9 +7,10 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from cbnirl.sim.errors import DemoError
-from cbnirl.sim.pipe.demo import DEMO_STEP, expert_tool_demo, load_tool_demo, tool_poses
+from cbnirl.sim.pipe.demo import expert_tool_demo
 from cbnirl.sim.pipe.tube import BUILTIN_PIPES, builtin_pipe
 from cbnirl.sim.pipe.world import load_pipe_world, pipe_world
+from cbnirl.sim.tool.demo import DEMO_STEP, load_tool_demo, tool_poses
 from cbnirl.sim.tool.space import embed
 
 HEADERS = {5: "x,y,z,polar,azimuth", 6: "x,y,z,ux,uy,uz", 7: "x,y,z,qw,qx,qy,qz"}

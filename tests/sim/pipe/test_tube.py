@@ -12,13 +12,11 @@ from cbnirl.sim.pipe.tube import (
     BEND_RADIUS,
     BUILTIN_PIPES,
     builtin_pipe,
-    centerline_tangents,
     load_pipe,
-    local_tangents,
-    pipe_features,
     read_pipe_file,
     rounded_polyline,
 )
+from cbnirl.sim.tool.centerline import centerline_tangents, local_tangents, pipe_features
 
 
 @pytest.mark.parametrize("name", BUILTIN_PIPES)

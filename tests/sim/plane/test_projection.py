@@ -100,8 +100,8 @@ def test_reference_preserves_order(projected) -> None:
 
 
 def test_reference_points_lie_within_the_corridor_of_their_states(projected) -> None:
-    # reference is arc length along the demonstration as given (regression: it was measured along
-    # the resampled polyline, which falls behind at every sharp corner).
+    # The reference is arc length along the demonstration as given, not along the resampled
+    # polyline, which falls behind at every sharp corner.
     rm, path, demo = projected
     length = arc_length(path)
     points = np.stack([np.interp(demo.reference, length, path[:, j]) for j in range(2)], axis=1)

@@ -171,7 +171,7 @@ def test_boundary_states_are_the_collision_states(built) -> None:
 
 
 def test_states_are_distinct(built) -> None:
-    # Regression: a connect step that did not close its gap used to add the same states again.
+    # A connect step that does not close its gap must not add the same states again.
     _, _, rm = built
     assert len(np.unique(rm.states, axis=0)) == len(rm.states)
 

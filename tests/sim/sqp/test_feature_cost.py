@@ -12,12 +12,13 @@ import torch
 from cbnirl.sim.arm.ik import solve_ik
 from cbnirl.sim.arm.ik_single import tool_kinematics
 from cbnirl.sim.arm.scene import HOME_Q, ArmScene
-from cbnirl.sim.pipe.tube import PIPE_FEATURES, load_pipe
+from cbnirl.sim.pipe.tube import load_pipe
 from cbnirl.sim.sqp.features import feature_values, pipe_features_torch
 from cbnirl.sim.sqp.problem import FeatureCost, LegProblem, SQPConfig
 from cbnirl.sim.sqp.qp import QPSolver, build_qp, cost_gradient, merit, model_merit
 from cbnirl.sim.sqp.rows import evaluate_rows
 from cbnirl.sim.sqp.solver import leg_context, plan_leg
+from cbnirl.sim.tool.centerline import PIPE_FEATURES
 
 torch.set_num_threads(1)  # also proxsuite's OpenMP threads (shared runtime)
 
@@ -84,12 +85,11 @@ def test_feature_cost_value_and_gradient(kin, straight) -> None:
 
 
 def test_zero_feature_cost_plans_exactly_as_none(kin, straight, monkeypatch) -> None:
-    # proxsuite's vectorised builds can answer one QP differently in the last bit between calls
-    # (measured: 2.6e-16 on identical copies of the data, by where they lie in memory), and the
-    # trust region amplifies that to millimetres. The planner loads the plain build, which does
-    # not (cbnirl.sim.sqp.proxqp), but this test does not rely on it. So the plain plan's answers
-    # are recorded and replayed: the zero-cost plan must ask the very same QPs, bit for bit, and
-    # then ends bit for bit the same.
+    # proxsuite's vectorised builds can answer one QP differently in the last bit between calls,
+    # and the trust region amplifies that. The planner loads the plain build, which does not
+    # (cbnirl.sim.sqp.proxqp), but this test does not rely on it: the plain plan's answers are
+    # recorded and replayed, and the zero-cost plan must ask the very same QPs, bit for bit, and
+    # end bit for bit the same.
     asked, answers = [], []
     solve = QPSolver.solve
 
@@ -135,7 +135,7 @@ def test_orientation_cost_turns_the_ring_to_the_pipe(kin, straight) -> None:
         f = feature_values(kin, pipe, problem.start, result.q[1:], PIPE_FEATURES)
         assert result.feature_cost == pytest.approx(w * f[:, angle].sum(), abs=1e-9)
         out.append(f[:, angle].sum())
-    assert out[1] < 0.5 * out[0]  # measured: 1.29 rad summed without the cost, 0.05 with it
+    assert out[1] < 0.5 * out[0]
 
 
 def test_bad_feature_costs_are_refused(kin, straight) -> None:

@@ -13,8 +13,7 @@ from cbnirl.sim.sqp.qp import QPData, QPSolver
 
 
 def _random_qp(rng: np.random.Generator, n: int = 158, m: int = 125) -> QPData:
-    # The size of the benchmark leg's QP (L = 20): where the vectorised builds measured
-    # 12 and 14 identical solutions out of 20.
+    # The size of the benchmark leg's QP (L = 20), where the vectorised builds' solutions differ.
     a = rng.normal(size=(n, n))
     c = rng.normal(size=(m, n))
     return QPData(

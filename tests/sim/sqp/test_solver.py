@@ -19,7 +19,7 @@ from cbnirl.sim.arm.ik import solve_ik
 from cbnirl.sim.arm.kinematics import ArmKinematics
 from cbnirl.sim.arm.scene import CLAMP_MOUNT, HOME_Q, ArmScene
 from cbnirl.sim.arm.ur5e import UR5E_LIMITS
-from cbnirl.sim.pipe.tube import BUILTIN_PIPES, PIPE_FEATURES, load_pipe, pipe_features
+from cbnirl.sim.pipe.tube import BUILTIN_PIPES, load_pipe
 from cbnirl.sim.sqp.features import (
     feature_jacobian,
     feature_values,
@@ -29,6 +29,7 @@ from cbnirl.sim.sqp.problem import LegProblem, SQPConfig
 from cbnirl.sim.sqp.qp import cost_gradient, cost_hessian, trajectory_cost
 from cbnirl.sim.sqp.rows import COLLISION, FEATURES, evaluate_rows
 from cbnirl.sim.sqp.solver import leg_context, plan_leg
+from cbnirl.sim.tool.centerline import PIPE_FEATURES, pipe_features
 
 torch.set_num_threads(1)  # also proxsuite's OpenMP threads (shared runtime)
 
@@ -291,7 +292,7 @@ def test_straight_leg_converges_collision_free(straight_leg, record_property) ->
     assert res.q.shape == (20, 6) and np.array_equal(res.q[0], problem.q0)
     assert res.violations.goal <= 1e-4 and res.violations.features <= 1e-4
     assert res.violations.collision <= 1e-3 and res.violations.limits == 0.0
-    assert seconds < 5.0  # the benchmark's target is 1 s; slack for a loaded test machine
+    assert seconds < 5.0  # loose: benchmarks/bench_sqp.py measures the time
 
 
 def _admitted(model: mujoco.MjModel, g1: int, g2: int) -> bool:
