@@ -9,6 +9,8 @@ the one CBN-IRL learns on passages: one subgoal at the goal with |wall_ratio - 0
 Prints medians and writes JSON.
 
     .venv/bin/python benchmarks/bench_predict.py [--passages 10] [--out FILE]
+
+A smoke run: ``--passages 1 --n-states 500 --out /tmp/bench_predict.json``.
 """
 
 from __future__ import annotations
@@ -76,18 +78,21 @@ def _passage(params: dict, n_states: int, seed: int) -> dict:
     }
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--passages", type=int, default=10)
     parser.add_argument("--n-states", type=int, default=5000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/bench_predict.json"))
-    args = parser.parse_args()
+    parser.add_argument(
+        "--warmup-states", type=int, default=500, help="roadmap of the untimed warm-up passage"
+    )
+    args = parser.parse_args(argv)
     from tslearn.metrics import dtw_path_from_metric
 
     dtw_path_from_metric(np.zeros((3, 2)), np.ones((4, 2)))  # JIT warm-up, not timed
     warm = random_passages(1, args.seed + 1)[0]
-    _passage(warm, 500, args.seed)  # JAX compile of the VI path, not timed
+    _passage(warm, args.warmup_states, args.seed)  # JAX compile of the VI path, not timed
     rows = [_passage(p, args.n_states, args.seed) for p in random_passages(args.passages, 7)]
     keys = [k for k in rows[0] if k.endswith("_s")]
     med = {k: statistics.median(r[k] for r in rows) for k in keys}
@@ -105,7 +110,8 @@ def main() -> None:
     result["provenance"] = provenance(result["config"], args.seed)
     atomic_write_json(args.out, result)
     print(f"wrote {args.out}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

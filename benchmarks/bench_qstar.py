@@ -7,6 +7,8 @@ value iteration at p = 1 and at p = 0.85, and the NumPy reference on a sample of
 is extrapolated from the per-solve median and says so). Prints a table and writes JSON.
 
     .venv/bin/python benchmarks/bench_qstar.py [--repeats 3] [--numpy-solves 12] [--out FILE]
+
+A smoke run: ``--repeats 1 --numpy-solves 1 --n-states 800 --grid-size 2 --out /tmp/q.json``.
 """
 
 from __future__ import annotations
@@ -93,11 +95,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--numpy-solves", type=int, default=12)
     ap.add_argument("--n-states", type=int, default=5000)
+    ap.add_argument("--grid-size", type=int, default=ProblemConfig().grid_size, help="M")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/bench_qstar.json"))
     args = ap.parse_args(argv)
 
-    cfg = ProblemConfig(roadmap=RoadmapConfig(n_states=args.n_states, seed=args.seed))
+    roadmap = RoadmapConfig(n_states=args.n_states, seed=args.seed)
+    cfg = ProblemConfig(roadmap=roadmap, grid_size=args.grid_size)
     t0 = time.perf_counter()
     prep = prepare(semicircle(), config=cfg, progress=False)
     prep_seconds = time.perf_counter() - t0

@@ -9,7 +9,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 SCANNED = ("analysis", "inference", "models", "sim", "paper_repro", "benchmarks", "tests")
-ALLOWED = ("analysis/cli", "tests/analysis/cli")  # the CLI and the tests of the CLI itself
+# The CLI and the tests of the CLI itself (the packaging test runs the entry point's --version).
+ALLOWED = ("analysis/cli/", "tests/analysis/cli/", "tests/test_packaging.py")
 CLI = "cbnirl.analysis.cli"
 
 
