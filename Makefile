@@ -55,13 +55,14 @@ wheel: $(STAMP)
 check-wheel: wheel
 	$(BIN)/python .ci/check_wheel.py dist/cbnirl-*.whl
 
-# Re-resolve the pins from pyproject's ranges (torch first, so pip keeps the CPU build).
+# Re-resolve the pins from pyproject's ranges and the test and ray extras (torch first, so pip
+# keeps the CPU build).
 lock:
 	rm -rf .venv-lock
 	$(PY) -m venv .venv-lock
 	.venv-lock/bin/python -m pip install -q --upgrade pip setuptools wheel
 	.venv-lock/bin/python -m pip install -q torch==2.13.0
-	.venv-lock/bin/python -m pip install -q ".[test]"
+	.venv-lock/bin/python -m pip install -q ".[test,ray]"
 	( head -2 requirements.lock; .venv-lock/bin/python -m pip freeze --all --exclude-editable \
 	  | grep -v -E '^(pip|cbnirl)[= ]' ) > requirements.lock.new
 	mv requirements.lock.new requirements.lock

@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import platform
 import statistics
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -45,7 +46,8 @@ from cbnirl.sim.pipe.world import PipeWorld, load_pipe_world
 from cbnirl.sim.tool.space import split
 
 OUT = Path("benchmarks/results/bench_arm.json")
-QUICK_OUT = Path("benchmarks/results/bench_arm_quick.json")
+# A smoke run (--quick) writes outside the repository: benchmarks/results keeps measured runs.
+QUICK_OUT = Path(tempfile.gettempdir()) / "cbnirl_bench" / "bench_arm_quick.json"
 # --quick: every size shrunk so the whole script runs in well under a minute (a smoke run).
 QUICK = {
     "poses": 2000,

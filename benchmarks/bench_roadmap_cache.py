@@ -30,7 +30,8 @@ from cbnirl.sim.pipe.tube import BUILTIN_PIPES
 from cbnirl.sim.tool.roadmap import ToolRoadmapConfig, build_tool_roadmap
 
 OUT = Path("benchmarks/results/bench_roadmap_cache.json")
-QUICK_OUT = Path("benchmarks/results/bench_roadmap_cache_quick.json")
+# A smoke run (--quick) writes outside the repository: benchmarks/results keeps measured runs.
+QUICK_OUT = Path(tempfile.gettempdir()) / "cbnirl_bench" / "bench_roadmap_cache_quick.json"
 TABLE_POSES = 400  # Table 1: 100 initial poses on each of 4 pipes
 TABLE_READS = 4  # rows that read a pose's roadmap another row built
 

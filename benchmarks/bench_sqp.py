@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import platform
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -35,7 +36,8 @@ from cbnirl.sim.sqp.proxqp import is_plain_build
 from cbnirl.sim.sqp.solver import LegProblem, SQPConfig, plan_leg
 
 OUT = Path("benchmarks/results/bench_sqp.json")
-QUICK_OUT = Path("benchmarks/results/bench_sqp_quick.json")
+# A smoke run (--quick) writes outside the repository: benchmarks/results keeps measured runs.
+QUICK_OUT = Path(tempfile.gettempdir()) / "cbnirl_bench" / "bench_sqp_quick.json"
 QUICK = {"starts": 3}  # --quick: a smoke run
 CONSTRAINTS = (("centre_alignment", 0.0, 0.01), ("relative_orientation", 0.0, 0.1))
 TARGET_S = 1.0  # median solve time per trajectory

@@ -28,6 +28,7 @@ SCRIPTS = (
 
 def _load(name: str) -> ModuleType:
     """``benchmarks/<name>.py`` as a module (its folder on the path, as when it is run)."""
+    saved = list(sys.path)
     sys.path.insert(0, str(BENCHMARKS))
     try:
         spec = importlib.util.spec_from_file_location(
@@ -36,7 +37,7 @@ def _load(name: str) -> ModuleType:
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
     finally:
-        sys.path.remove(str(BENCHMARKS))
+        sys.path[:] = saved
     return module
 
 
