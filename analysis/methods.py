@@ -2,7 +2,7 @@
 "Registries").
 
 - :data:`PLANE_METHODS`: the 2D methods of Fig. 3 and 4 (CBN-IRL, BN-IRL, MaxEnt, Deep MaxEnt),
-  each with its trial (:func:`cbnirl.analysis.experiments.plane.semicircle_trial` runs it).
+  each with its trial (:func:`cbnirl.analysis.experiments.fig4_left.semicircle_trial` runs it).
 - :data:`ARM_METHODS`: the rows of Table 1 (TO+Human, TO+MaxEnt, TO+BN-IRL, TO+CBN-IRL,
   Dijkstra), each with its planner (:func:`cbnirl.analysis.jobs.arm_plan.plan_initial_poses`
   builds it); the rows with a ``model`` are planned as :data:`LEARNED`, the run's learned task.
@@ -56,7 +56,7 @@ class Method:
 @dataclass(frozen=True)
 class PlaneMethod(Method):
     """A 2D method: ``target(world, method, eta, seed, sampler) -> dict`` is one trial of it on
-    ``world`` (see :func:`cbnirl.analysis.experiments.plane.semicircle_trial`).
+    ``world`` (see :func:`cbnirl.analysis.experiments.fig4_left.semicircle_trial`).
 
     ``model`` is the model variant it fits (:mod:`cbnirl.models.variants`), at an eta; None for a
     baseline, which has no eta.

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cbnirl.analysis.experiments.plane import random_passages
+from cbnirl.analysis.experiments.fig4_right import random_passages
 from cbnirl.analysis.metrics import dtw
 from cbnirl.analysis.store.io import atomic_write_json
 from cbnirl.analysis.store.provenance import provenance

@@ -14,11 +14,11 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from cbnirl.analysis.experiments.fig4 import fig3_figure
-from cbnirl.analysis.experiments.plane import file_digest
+from cbnirl.analysis.experiments.fig3 import fig3_figure
 from cbnirl.analysis.experiments.scripts import (
     FitSettings,
     fail_on,
+    file_digest,
     fit_kwargs,
     parse_args,
     planned_results,
@@ -29,7 +29,8 @@ from cbnirl.analysis.store.io import atomic_savefig, atomic_write_json
 from cbnirl.sim.plane.builtins import semicircle, sinusoid
 from cbnirl.sim.plane.demos import reference_path
 
-EXP = "cbnirl.analysis.experiments.plane:"
+LEFT = "cbnirl.analysis.experiments.fig4_left:"
+RIGHT = "cbnirl.analysis.experiments.fig4_right:"
 
 
 @dataclass(frozen=True)
@@ -53,11 +54,11 @@ def main(argv: list[str] | None = None) -> int:
     args, executor, progress = parse_args(Args, argv, __doc__)
     s, base = fit_kwargs(args), {"seed": args.seed, "h": 1.5, "w": 1.5, "theta0": 0.0}
     train = [
-        Task(f"semicircle_{m}", EXP + "semicircle_trial",
+        Task(f"semicircle_{m}", LEFT + "semicircle_trial",
              {"method": m, "eta": args.semicircle_eta, "seed": args.seed, **s})
         for m in ("bnirl", "cbnirl")
     ] + [
-        Task(f"passage_{m}", EXP + "passage_fit", {"method": m, "eta": eta, **base, **s})
+        Task(f"passage_{m}", RIGHT + "passage_fit", {"method": m, "eta": eta, **base, **s})
         for m, eta in (("bnirl", args.passage_eta_bnirl), ("cbnirl", args.passage_eta_cbnirl))
     ]  # fmt: skip
     report = run_sweep(train, args.out / "train", progress=progress, desc="fig3", **executor)
@@ -70,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     test = {"index": 0, "h": args.test_h, "w": args.test_w, "theta0": args.test_theta0,
             "tasks_file": str(tasks_file), "tasks_sha256": file_digest(tasks_file),
             "seed": args.seed, "n_states": args.n_states, "keep_paths": True}  # fmt: skip
-    test_tasks = [Task("test", EXP + "passage_test", test)]
+    test_tasks = [Task("test", RIGHT + "passage_test", test)]
     report = run_sweep(test_tasks, args.out / "test", progress=progress, desc="fig3 test",
                        **executor)  # fmt: skip
     fail_on(report)

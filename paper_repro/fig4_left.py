@@ -14,7 +14,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from cbnirl.analysis.experiments.fig4 import fig4_left_figure, fig4_left_rows
+from cbnirl.analysis.experiments.fig4_left import fig4_left_figure, fig4_left_rows
 from cbnirl.analysis.experiments.scripts import (
     FitSettings,
     fit_kwargs,
@@ -26,7 +26,7 @@ from cbnirl.analysis.experiments.scripts import (
 from cbnirl.analysis.jobs.sweep import Task, run_sweep
 from cbnirl.analysis.methods import PLANE_METHODS, plane_models
 
-TRIAL = "cbnirl.analysis.experiments.plane:semicircle_trial"
+TRIAL = "cbnirl.analysis.experiments.fig4_left:semicircle_trial"
 COLUMNS = ("method", "eta", "trials", "subgoals_mean", "dtw_total_mean", "dtw_total_std",
            "floor_dtw_mean", "ratio_to_floor_mean", "dtw_resampled_mean",
            "reached_goal")  # fmt: skip

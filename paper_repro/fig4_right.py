@@ -17,11 +17,15 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from cbnirl.analysis.experiments.fig4 import fig4_right_figure, fig4_right_rows
-from cbnirl.analysis.experiments.plane import file_digest, random_passages
+from cbnirl.analysis.experiments.fig4_right import (
+    fig4_right_figure,
+    fig4_right_rows,
+    random_passages,
+)
 from cbnirl.analysis.experiments.scripts import (
     FitSettings,
     fail_on,
+    file_digest,
     fit_kwargs,
     parse_args,
     planned_results,
@@ -32,8 +36,8 @@ from cbnirl.analysis.jobs.sweep import Task, run_sweep
 from cbnirl.analysis.methods import plane_models
 from cbnirl.analysis.store.io import atomic_write_json
 
-FIT = "cbnirl.analysis.experiments.plane:passage_fit"
-TEST = "cbnirl.analysis.experiments.plane:passage_test"
+FIT = "cbnirl.analysis.experiments.fig4_right:passage_fit"
+TEST = "cbnirl.analysis.experiments.fig4_right:passage_test"
 COLUMNS = ("method", "eta", "subgoals", "passages", "dtw_total_mean", "dtw_total_std",
            "dtw_total_median", "dtw_resampled_mean", "reached_goal", "collisions")  # fmt: skip
 

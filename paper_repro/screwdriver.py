@@ -21,10 +21,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from cbnirl.analysis.experiments.plane import file_digest
 from cbnirl.analysis.experiments.scripts import (
     FitSettings,
     fail_on,
+    file_digest,
     fit_kwargs,
     parse_args,
     planned_results,
@@ -103,8 +103,7 @@ def _fit_summary(fit: dict[str, Any]) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> int:
     args, executor, progress = parse_args(Args, argv, __doc__)
-    from cbnirl.analysis.experiments.screwdriver import COAXIAL_ANGLE, summarise
-    from cbnirl.analysis.experiments.screwdriver_figure import screwdriver_figure
+    from cbnirl.analysis.experiments.screwdriver import COAXIAL_ANGLE, screwdriver_figure, summarise
     from cbnirl.sim.peg.board import load_pegboard
 
     fits, report = _train(args, executor, progress)

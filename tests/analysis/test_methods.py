@@ -98,7 +98,7 @@ def test_a_peg_variant_not_registered_is_drawn_in_black() -> None:
 def test_fig4_legends_are_the_registrys() -> None:
     import matplotlib.pyplot as plt
 
-    from cbnirl.analysis.experiments.fig4 import fig4_left_figure
+    from cbnirl.analysis.experiments.fig4_left import fig4_left_figure
 
     common = {"dtw_total_mean": 10.0, "dtw_total_std": 1.0, "floor_dtw_mean": 5.0}
     rows = [

@@ -1,4 +1,6 @@
-"""Tables and figures of Fig. 4 (left: semicircle; right: random passages) from sweep results."""
+"""Fig. 4 left: CBN-IRL, BN-IRL and the MaxEnt baselines learning in the semicircle and
+replaying in it, over a grid of eta: the sweep task, the table rows and the figure.
+"""
 
 from __future__ import annotations
 
@@ -13,7 +15,30 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from cbnirl.analysis.experiments.scripts import stats  # noqa: E402
-from cbnirl.analysis.methods import PLANE_METHODS  # noqa: E402  labels and colours
+from cbnirl.analysis.methods import PLANE_METHODS, plane_method  # noqa: E402
+from cbnirl.analysis.metrics import dtw_scores  # noqa: E402
+from cbnirl.sim.plane.builtins import semicircle  # noqa: E402
+from cbnirl.sim.plane.demos import reference_path  # noqa: E402
+
+
+def semicircle_trial(
+    method: str, eta: float | None, seed: int, n_states: int = 5000,
+    chains: int = 4, warmup: int = 500, samples: int = 3000, truncation: int = 10,
+) -> dict[str, Any]:  # fmt: skip
+    """Fig. 4 left, one point: learn in the semicircle and replay in it (same roadmap).
+
+    Returns the number of subgoals, the trajectory, its DTW to the demonstration, and the
+    floor: the DTW of the demonstration's own projection onto the roadmap.
+    """
+    world = semicircle()
+    sampler = {"n_states": n_states, "chains": chains, "warmup": warmup, "samples": samples}
+    sampler["truncation"] = truncation
+    entry = plane_method(method)  # the registry's (cbnirl.analysis.methods.PLANE_METHODS)
+    out = entry.resolve()(world, entry, eta, seed, sampler)
+    ref = reference_path(world)
+    out.update(dtw_scores(np.asarray(out["path"]), ref))
+    out.update(dtw_scores(np.asarray(out["floor_path"]), ref, prefix="floor_"))
+    return {"method": method, "eta": eta, "seed": seed, **out}
 
 
 def fig4_left_rows(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -85,75 +110,5 @@ def fig4_left_figure(rows: list[dict[str, Any]]) -> plt.Figure:
     bx.set_xscale("log")
     ax.legend(fontsize=8)
     fig.suptitle("Fig. 4 left: semicircle, training world = test world (mean +- std over seeds)")
-    fig.tight_layout()
-    return fig
-
-
-def fig4_right_rows(records: list[dict[str, Any]], fits: dict[str, dict]) -> list[dict[str, Any]]:
-    """One row per learned task (method, eta) over all test passages."""
-    rows = []
-    for label, fit in sorted(fits.items(), key=lambda kv: (kv[1]["method"], kv[1]["eta"])):
-        rs = [r["results"][label] for r in records if label in r["results"]]
-        d = stats([r["dtw"] for r in rs])
-        rows.append(
-            {
-                "method": fit["method"],
-                "eta": fit["eta"],
-                "subgoals": fit["n_subgoals"],
-                "passages": len(rs),
-                "dtw_total_mean": d["mean"],
-                "dtw_total_std": d["std"],
-                "dtw_total_median": d["median"],
-                "dtw_per_point_mean": float(np.mean([r["dtw_per_point"] for r in rs])),
-                "dtw_resampled_mean": float(np.mean([r["dtw_resampled"] for r in rs])),
-                "reached_goal": float(np.mean([r["reached_goal"] for r in rs])),
-                "collisions": int(sum(r["collisions"] for r in rs)),
-                "relaxed_legs": int(sum(r["relaxed_legs"] for r in rs)),
-                "dropped_constraints": int(sum(r["dropped_constraints"] for r in rs)),
-            }
-        )
-    return rows
-
-
-def fig4_right_figure(rows: list[dict[str, Any]], records: list[dict], fits: dict) -> plt.Figure:
-    """DTW distributions per (method, eta) over the test passages, subgoal counts annotated."""
-    fig, ax = plt.subplots(figsize=(9, 4.8))
-    labels = [k for k, _ in sorted(fits.items(), key=lambda kv: (kv[1]["eta"], kv[1]["method"]))]
-    data = [[r["results"][k]["dtw"] for r in records if k in r["results"]] for k in labels]
-    parts = ax.boxplot(data, showfliers=False, patch_artist=True)
-    for patch, k in zip(parts["boxes"], labels, strict=True):
-        patch.set_facecolor(PLANE_METHODS[fits[k]["method"]].colour)
-        patch.set_alpha(0.5)
-    ax.set_xticks(range(1, len(labels) + 1))
-    ticks = [
-        f"{PLANE_METHODS[fits[k]['method']].label}\neta={fits[k]['eta']:g}\n"
-        f"{fits[k]['n_subgoals']} subgoals"
-        for k in labels
-    ]
-    ax.set_xticklabels(ticks, fontsize=8)
-    ax.set_yscale("log")
-    ax.set_ylabel("DTW to the reference path (total)")
-    n = max((len(d) for d in data), default=0)
-    ax.set_title(f"Fig. 4 right: {n} random sinusoidal passages, trained on one")
-    ax.grid(alpha=0.3, axis="y")
-    fig.tight_layout()
-    return fig
-
-
-def fig3_figure(panels: list[dict[str, Any]]) -> plt.Figure:
-    """Fig. 3: rows of (BN-IRL, CBN-IRL) trajectories; each panel a dict with ``world``,
-    ``reference`` (T, 2), ``path`` (n, 2), ``subgoals`` (k, 2) and ``title``."""
-    from cbnirl.analysis.report.world_plots import draw_trajectory, draw_world
-
-    rows = (len(panels) + 1) // 2
-    fig, axes = plt.subplots(rows, 2, figsize=(11, 5.2 * rows), squeeze=False)
-    for ax, panel in zip(axes.ravel(), panels, strict=False):
-        draw_world(ax, panel["world"])
-        ax.plot(*np.asarray(panel["reference"]).T, color="tab:blue", lw=3, alpha=0.35,
-                label="demonstration / reference")  # fmt: skip
-        method = PLANE_METHODS[panel["method"]]
-        draw_trajectory(ax, panel["path"], panel["subgoals"], method.label, method.colour)
-        ax.set_title(panel["title"], fontsize=10)
-        ax.legend(loc="lower center", fontsize=8)
     fig.tight_layout()
     return fig
