@@ -18,14 +18,13 @@ from cbnirl.analysis.experiments.fig3 import fig3_figure
 from cbnirl.analysis.experiments.scripts import (
     FitSettings,
     fail_on,
-    file_digest,
     fit_kwargs,
     parse_args,
     planned_results,
     write_summary,
 )
 from cbnirl.analysis.jobs.sweep import Task, run_sweep
-from cbnirl.analysis.store.io import atomic_savefig, atomic_write_json
+from cbnirl.analysis.store.io import atomic_savefig, atomic_write_json, file_sha256
 from cbnirl.sim.plane.builtins import semicircle, sinusoid
 from cbnirl.sim.plane.demos import reference_path
 
@@ -69,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     if not tasks_file.exists() or json.loads(tasks_file.read_text()) != learned:
         atomic_write_json(tasks_file, learned)
     test = {"index": 0, "h": args.test_h, "w": args.test_w, "theta0": args.test_theta0,
-            "tasks_file": str(tasks_file), "tasks_sha256": file_digest(tasks_file),
+            "tasks_file": str(tasks_file), "tasks_sha256": file_sha256(tasks_file),
             "seed": args.seed, "n_states": args.n_states, "keep_paths": True}  # fmt: skip
     test_tasks = [Task("test", RIGHT + "passage_test", test)]
     report = run_sweep(test_tasks, args.out / "test", progress=progress, desc="fig3 test",

@@ -25,7 +25,6 @@ from cbnirl.analysis.experiments.fig4_right import (
 from cbnirl.analysis.experiments.scripts import (
     FitSettings,
     fail_on,
-    file_digest,
     fit_kwargs,
     parse_args,
     planned_results,
@@ -34,7 +33,7 @@ from cbnirl.analysis.experiments.scripts import (
 )
 from cbnirl.analysis.jobs.sweep import Task, run_sweep
 from cbnirl.analysis.methods import plane_models
-from cbnirl.analysis.store.io import atomic_write_json
+from cbnirl.analysis.store.io import atomic_write_json, file_sha256
 
 FIT = "cbnirl.analysis.experiments.fig4_right:passage_fit"
 TEST = "cbnirl.analysis.experiments.fig4_right:passage_test"
@@ -71,7 +70,7 @@ def fit_tasks(args: Args) -> list[Task]:
 
 
 def test_tasks(args: Args, tasks_file: Path) -> list[Task]:
-    digest = file_digest(tasks_file)
+    digest = file_sha256(tasks_file)
     common = {"tasks_file": str(tasks_file), "tasks_sha256": digest, "seed": args.seed}
     common["n_states"] = args.n_states
     return [

@@ -24,7 +24,6 @@ from typing import Any
 from cbnirl.analysis.experiments.scripts import (
     FitSettings,
     fail_on,
-    file_digest,
     fit_kwargs,
     parse_args,
     planned_results,
@@ -33,7 +32,7 @@ from cbnirl.analysis.experiments.scripts import (
 from cbnirl.analysis.jobs.arm_fit import ARM_BETAS, ARM_ETA, ARM_TRUNCATION
 from cbnirl.analysis.jobs.sweep import SweepReport, Task, run_sweep
 from cbnirl.analysis.methods import PEG_METHODS, peg_method
-from cbnirl.analysis.store.io import atomic_write_json
+from cbnirl.analysis.store.io import atomic_write_json, file_sha256
 
 EXP = "cbnirl.analysis.experiments.screwdriver:"
 
@@ -74,7 +73,7 @@ def _test_tasks(args: Args, board: str, tasks_file: Path) -> list[Task]:
 
     poses = sample_peg_poses(peg_world(load_pegboard(board)), args.n_poses, args.seed)
     common = {"board": board, "tasks_file": str(tasks_file), "seed": args.seed,
-              "tasks_sha256": file_digest(tasks_file), "n_states": args.n_states}  # fmt: skip
+              "tasks_sha256": file_sha256(tasks_file), "n_states": args.n_states}  # fmt: skip
     return [
         Task(f"test_{Path(board).stem}_{lo:04d}", EXP + "peg_test",
              {**common, "poses": poses[lo : lo + args.chunk].tolist(), "first_index": lo,

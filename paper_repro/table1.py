@@ -48,10 +48,15 @@ from cbnirl.analysis.experiments.table1 import (
     table_rows,
 )
 from cbnirl.analysis.jobs.arm_fit import ARM_ALPHA, ARM_SPLIT_MERGE, ARM_TEMPERING
-from cbnirl.analysis.jobs.arm_plan import TASK_FN, file_sha256
+from cbnirl.analysis.jobs.arm_plan import TASK_FN
 from cbnirl.analysis.jobs.sweep import SweepReport, Task, run_sweep
 from cbnirl.analysis.methods import ARM_METHODS, LEARNED
-from cbnirl.analysis.store.io import atomic_savefig, atomic_write_json, atomic_write_text
+from cbnirl.analysis.store.io import (
+    atomic_savefig,
+    atomic_write_json,
+    atomic_write_text,
+    file_sha256,
+)
 
 T1 = "cbnirl.analysis.experiments.table1:"
 FILMSTRIP_PIPE = "multibend"

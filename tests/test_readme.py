@@ -176,8 +176,9 @@ def test_docs_python_runs(tmp_path, monkeypatch) -> None:
         "ProblemConfig()": "ProblemConfig(roadmap=RoadmapConfig(n_states=2000))",
         "chains=4))": "chains=1, warmup=5, samples=20))",
         "FitConfig(chains=2)": "FitConfig(chains=2, warmup=5, samples=20)",
-        "num_warmup=500, num_samples=3000, num_chains=4": "num_warmup=5, num_samples=20, "
-        "num_chains=2",
+        "num_warmup=500,": "num_warmup=5,",
+        "num_samples=3000,": "num_samples=20,",
+        "num_chains=4,": "num_chains=2,",
         "MaxEntConfig(seed=0)": "MaxEntConfig(seed=0, iterations=20)",
         '"cbnirl-py05"': '"cbnirl-py05-docs"',
     }

@@ -6,6 +6,6 @@ that :func:`cbnirl.analysis.jobs.sweep.run_sweep` can run it on a process pool o
 ``paper_repro/`` scripts only list tasks and summarise their results. One module per paper artefact,
 holding its tasks, rows and figure: :mod:`~.fig3`, :mod:`~.fig4_left`, :mod:`~.fig4_right`,
 :mod:`~.table1` (the clamp task) and :mod:`~.screwdriver` (the insertion); :mod:`~.plane` the
-2D trials that Fig. 3 and 4 share; :mod:`~.scripts` what every script shares (options from an ``Args`` dataclass, summaries with
-provenance). docs/extending.md says how to add a figure.
+2D trials that Fig. 3 and 4 share; :mod:`~.scripts` what every script shares (options from an
+``Args`` dataclass, summaries with provenance). docs/extending.md says how to add a figure.
 """

@@ -17,10 +17,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from cbnirl.analysis.experiments.plane import fit_plane_run  # noqa: E402
-from cbnirl.analysis.experiments.scripts import file_digest, stats  # noqa: E402
+from cbnirl.analysis.experiments.scripts import stats  # noqa: E402
 from cbnirl.analysis.jobs.predict import run_task  # noqa: E402
 from cbnirl.analysis.methods import PLANE_METHODS  # noqa: E402
 from cbnirl.analysis.metrics import dtw_scores  # noqa: E402
+from cbnirl.analysis.store.io import file_sha256  # noqa: E402
 from cbnirl.inference.replay.predict import (  # noqa: E402
     PredictConfig,
     leg_counts,
@@ -74,7 +75,7 @@ def passage_test(
     ``tasks_file`` holds ``{label: task dict}``; its digest must match ``tasks_sha256``.
     ``keep_paths`` adds each trajectory and its subgoal positions (for figures).
     """
-    if file_digest(tasks_file) != tasks_sha256:
+    if file_sha256(tasks_file) != tasks_sha256:
         raise ValueError(f"{tasks_file}: changed since the sweep was planned (digest differs)")
     tasks = {k: task_from_dict(v) for k, v in json.loads(Path(tasks_file).read_text()).items()}
     world = sinusoid(h, w, theta0)

@@ -29,11 +29,11 @@ import numpy as np
 from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-from cbnirl.analysis.experiments.scripts import file_digest
 from cbnirl.analysis.jobs.arm_fit import ARM_BETAS, ARM_ETA, ARM_TRUNCATION
 from cbnirl.analysis.jobs.fit import fit_world
 from cbnirl.analysis.methods import PEG_METHODS, peg_method
 from cbnirl.analysis.report.figures import part_color  # also selects the Agg backend
+from cbnirl.analysis.store.io import file_sha256
 from cbnirl.analysis.store.run import Run, mode_dict
 from cbnirl.inference.problem import ProblemConfig
 from cbnirl.inference.replay.predict import PredictConfig, Prediction, leg_counts, legs_to_dicts
@@ -186,7 +186,7 @@ def peg_test(
     ``tasks_file`` holds ``{label: task dict}``; its digest must match ``tasks_sha256``.
     ``keep_paths`` adds each trajectory (visited poses) for figures.
     """
-    if file_digest(tasks_file) != tasks_sha256:
+    if file_sha256(tasks_file) != tasks_sha256:
         raise ValueError(f"{tasks_file}: changed since the sweep was planned (digest differs)")
     tasks = {k: task_from_dict(v) for k, v in json.loads(Path(tasks_file).read_text()).items()}
     pegboard = load_pegboard(board)

@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
-import hashlib
 import io
 import sys
 import typing
@@ -180,8 +179,3 @@ def publish(
     write_summary(args.results / f"{name}.json", args, summary, report)
     print(f"wrote {args.results / name}.csv, .png and .json")
     fail_on(report)
-
-
-def file_digest(path: str | Path) -> str:
-    """SHA-256 of a file: ties sweep tasks to the exact learned tasks they replay."""
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()

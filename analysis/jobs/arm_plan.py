@@ -29,7 +29,6 @@ also a sweep task (``"cbnirl.analysis.jobs.arm_plan:plan_initial_poses"``).
 
 from __future__ import annotations
 
-import hashlib
 import time
 from collections import Counter
 from collections.abc import Sequence
@@ -42,6 +41,7 @@ from tqdm.auto import tqdm
 
 from cbnirl.analysis.jobs.arm_planners import Planner, PlannerInputs
 from cbnirl.analysis.methods import LEARNED, arm_label, arm_plan_methods, arm_planner
+from cbnirl.analysis.store.io import file_sha256
 from cbnirl.inference.planning import TaskPlan
 from cbnirl.sim.arm.initial_poses import InitialPoses, sample_initial_poses
 from cbnirl.sim.arm.kinematics import ArmKinematics
@@ -50,11 +50,6 @@ from cbnirl.sim.pipe.world import PipeWorld, load_pipe_world, pipe_world
 from cbnirl.sim.tool.space import split
 
 TASK_FN = "cbnirl.analysis.jobs.arm_plan:plan_initial_poses"
-
-
-def file_sha256(path: str | Path) -> str:
-    """SHA-256 of a file: ties a sweep's plans to the exact fit or reward they used."""
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def run_digest(run_dir: str | Path) -> str:
