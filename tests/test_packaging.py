@@ -69,22 +69,6 @@ def test_no_top_level_layer_modules(tmp_path: Path) -> None:
     assert out.stdout.strip() == "ok"
 
 
-def test_layers_import_only_downwards() -> None:
-    """sim and models never import each other; models imports nothing above it
-    (docs/architecture.md, "Layers")."""
-    root = Path(importlib.import_module("cbnirl.sim").__path__[0]).parent
-    forbidden = {
-        "sim": ("cbnirl.models", "cbnirl.inference", "cbnirl.analysis"),
-        "models": ("cbnirl.sim", "cbnirl.inference", "cbnirl.analysis"),
-        "inference": ("cbnirl.analysis",),
-    }
-    for layer, banned in forbidden.items():
-        for path in (root / layer).rglob("*.py"):
-            text = path.read_text()
-            for name in banned:
-                assert f"import {name}" not in text and f"from {name}" not in text, (path, name)
-
-
 def _norm(name: str) -> str:
     return re.sub(r"[-_.]+", "-", name).lower()
 

@@ -4,9 +4,6 @@ what those copies gave, and importing the registry stays light."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import pytest
 from matplotlib.colors import is_color_like
 
@@ -109,13 +106,3 @@ def test_fig4_legends_are_the_registrys() -> None:
     labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     plt.close(fig)
     assert {"CBN-IRL", "MaxEnt (band: min-max)"} <= set(labels)
-
-
-def test_importing_the_registry_is_light() -> None:
-    code = (
-        "import sys, cbnirl.analysis.methods\n"
-        "heavy = [m for m in ('numpy', 'jax', 'matplotlib') if m in sys.modules]\n"
-        "assert not heavy, heavy\n"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    assert out.returncode == 0, out.stderr

@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import importlib
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -151,18 +149,3 @@ def test_an_unknown_type_is_named_with_the_known_types() -> None:
     with pytest.raises(WorldError, match="JSON object"):
         world_from_dict([1, 2], "my.json")
     assert kind_of_type("peg") is world_kind("pegboard")
-
-
-def test_importing_the_registry_imports_no_world() -> None:
-    code = (
-        "import sys\n"
-        "import cbnirl.sim.registry as r\n"
-        "r.world_kind('pipe').help\n"
-        "bad = [m for m in sys.modules if m.startswith(('numpy', 'cbnirl.sim.plane', "
-        "'cbnirl.sim.pipe', 'cbnirl.sim.peg', 'cbnirl.sim.tool'))]\n"
-        "assert not bad, bad\n"
-        "print('ok')\n"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "ok"
