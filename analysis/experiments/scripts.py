@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from cbnirl.analysis.errors import SweepError, UsageError
 from cbnirl.analysis.jobs.sweep import SweepReport, add_executor_args, executor_kwargs
 from cbnirl.analysis.store.io import atomic_write_json, atomic_write_text
 from cbnirl.analysis.store.provenance import provenance
@@ -80,7 +81,11 @@ def parse_args(args_type: type, argv: Sequence[str] | None, description: str):
     for f in dataclasses.fields(args_type):
         v = getattr(ns, f.name)
         values[f.name] = tuple(v) if isinstance(v, list) else v
-    return args_type(**values), executor_kwargs(ns), not ns.no_progress
+    try:
+        executor = executor_kwargs(ns)
+    except (SweepError, UsageError) as exc:  # e.g. --executor ray without the ray extra
+        parser.error(str(exc))
+    return args_type(**values), executor, not ns.no_progress
 
 
 def args_dict(args: Any) -> dict[str, Any]:

@@ -198,6 +198,8 @@ def run_sweep(
         Before any task runs: bad executor options, a key that is not filename-safe or not
         unique, kwargs or options that are not JSON-serialisable or share a name, a result file
         with other kwargs.
+    UsageError
+        Before any task runs: the Ray executor asked for without Ray installed.
     """
     start = time.perf_counter()
     tasks = list(tasks)

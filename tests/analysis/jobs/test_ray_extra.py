@@ -60,3 +60,18 @@ def test_a_broken_ray_keeps_its_own_error(monkeypatch: pytest.MonkeyPatch) -> No
     monkeypatch.setattr(builtins, "__import__", fake_import)
     with pytest.raises(ModuleNotFoundError, match="msgpack"):
         executors.import_ray()
+
+
+def test_a_paper_script_exits_2_without_ray(no_ray, capsys) -> None:
+    from dataclasses import dataclass
+
+    from cbnirl.analysis.experiments.scripts import parse_args
+
+    @dataclass(frozen=True)
+    class Args:
+        seed: int = 0
+
+    with pytest.raises(SystemExit) as info:
+        parse_args(Args, ["--executor", "ray"], "a paper script")
+    assert info.value.code == 2
+    assert INSTALL in capsys.readouterr().err
