@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpyro
 import numpyro.distributions as dist
 
+from cbnirl.models.annotations import mixture_factor, slot_mixture
 from cbnirl.models.partitions import TruncatedPartition
 
 
@@ -84,7 +85,11 @@ def cbnirl_model(data: ModelData, hyper: Hyper = DEFAULT_HYPER) -> None:
             m = numpyro.sample("m", dist.Categorical(logits=jnp.zeros(n_grid)))
     row = constraint_row(table, c, m) if c is not None else jnp.zeros(k, jnp.int32)
     logits = hyper.alpha * q_obs[row[z], g[z], jnp.arange(n_obs)]
+    # Each observation's terms depend on the slots only through slot z_i: declared, so that the
+    # generic kernel can tabulate them (cbnirl.models.annotations).
     with numpyro.plate("obs", n_obs):
-        numpyro.sample("a", dist.Categorical(logits=logits), obs=actions)
-    if log_trans is not None:
-        numpyro.factor("moves", log_trans[row[z], jnp.arange(n_obs)].sum())
+        numpyro.sample(
+            "a", dist.Categorical(logits=logits), obs=actions, infer=slot_mixture("z", "slots")
+        )
+        if log_trans is not None:
+            mixture_factor("moves", log_trans[row[z], jnp.arange(n_obs)], "z", "slots")

@@ -71,7 +71,7 @@ class Proposal(NamedTuple):
     split: jnp.ndarray  # () bool: a split was proposed (else a merge)
 
 
-def _allocate(z, i, j, same, key, arrays: SweepArrays, log_w, lik_beta, inv_t):
+def _allocate(z, i, j, same, key, by_obs: jnp.ndarray, log_w, lik_beta, inv_t):
     """The sequential allocation of the union of i's and j's blocks (i's part 0, j's part 1):
     drawn where ``same`` (a split), forced to the current blocks otherwise (the reverse of a
     merge). Returns each observation's part (-1 outside the union) and the carry."""
@@ -80,7 +80,7 @@ def _allocate(z, i, j, same, key, arrays: SweepArrays, log_w, lik_beta, inv_t):
     k_perm, k_u = jax.random.split(key)
     order = jax.random.permutation(k_perm, n)
     u = jax.random.uniform(k_u, (n,), minval=1e-12)
-    start_score = jnp.stack([arrays.by_obs[i], arrays.by_obs[j]])
+    start_score = jnp.stack([by_obs[i], by_obs[j]])
     start = _Alloc(
         start_score,
         jnp.ones(2),
@@ -91,7 +91,7 @@ def _allocate(z, i, j, same, key, arrays: SweepArrays, log_w, lik_beta, inv_t):
     def visit(carry: _Alloc, x):
         k, uk = x
         member = ((z[k] == a) | (z[k] == b)) & (k != i) & (k != j)
-        grown = carry.score + arrays.by_obs[k][None]
+        grown = carry.score + by_obs[k][None]
         grown_m = jax.vmap(lambda s: block_log_marginal(s, log_w, lik_beta, inv_t))(grown)
         logit = jnp.log(carry.size) + grown_m - carry.marginal  # (2,)
         # log-sigmoids, not log(p): a sure allocation must not round its other side to -inf
@@ -124,15 +124,26 @@ def _log_prior(z: jnp.ndarray, cfg: GibbsConfig) -> jnp.ndarray:
 
 def propose(z, key, arrays: SweepArrays, cfg: GibbsConfig, lik_beta=1.0, inv_t=1.0) -> Proposal:
     """One split-merge proposal from assignments ``z (N,)`` (module docstring)."""
-    n, k_slots = cfg.num_obs, cfg.num_slots
+    log_w = cell_log_prior(arrays, cfg)
+    return propose_from(
+        z, key, arrays.by_obs, log_w, lambda x: _log_prior(x, cfg), cfg.num_slots, lik_beta, inv_t
+    )
+
+
+def propose_from(
+    z, key, by_obs, log_w, log_prior, num_slots: int, lik_beta=1.0, inv_t=1.0
+) -> Proposal:
+    """:func:`propose` from its ingredients: each observation's log-likelihood in every cell of
+    a slot's parameters ``by_obs (N, cells)``, the cells' normalised log prior ``log_w``, and the
+    partition's log prior ``log_prior(z)`` (the generic kernel passes the model's own)."""
+    n = z.shape[0]
     k_pair, k_alloc, k_slot = jax.random.split(key, 3)
     i = jax.random.randint(k_pair, (), 0, n)
     j = jax.random.randint(jax.random.fold_in(k_pair, 1), (), 0, n - 1)
     j = j + (j >= i)
     same = z[i] == z[j]
-    log_w = cell_log_prior(arrays, cfg)
-    parts, alloc = _allocate(z, i, j, same, k_alloc, arrays, log_w, lik_beta, inv_t)
-    counts = jnp.sum(z[:, None] == jnp.arange(k_slots), axis=0)
+    parts, alloc = _allocate(z, i, j, same, k_alloc, by_obs, log_w, lik_beta, inv_t)
+    counts = jnp.sum(z[:, None] == jnp.arange(num_slots), axis=0)
     n_empty = jnp.sum(counts == 0)
     # Split: j's part takes an empty slot drawn uniformly (none free: the move is refused).
     empty = counts == 0
@@ -146,13 +157,28 @@ def propose(z, key, arrays: SweepArrays, cfg: GibbsConfig, lik_beta=1.0, inv_t=1
     union = block_log_marginal(alloc.score.sum(0), log_w, lik_beta, inv_t)
     # log pi(split) - log pi(merged) on the replica's target (the prior to the power inv_t);
     # the state that is not proposed is z itself.
-    prior_split = jnp.where(same, _log_prior(split_z, cfg), _log_prior(z, cfg))
-    prior_merge = jnp.where(same, _log_prior(z, cfg), _log_prior(merge_z, cfg))
+    prior_split = jnp.where(same, log_prior(split_z), log_prior(z))
+    prior_merge = jnp.where(same, log_prior(z), log_prior(merge_z))
     ratio = inv_t * (prior_split - prior_merge) + alloc.marginal.sum() - union
     split_q = alloc.log_q - jnp.log(jnp.maximum(jnp.where(same, n_empty, n_empty + 1), 1))
     log_accept = jnp.where(same, ratio - split_q, -ratio + split_q)
     log_accept = jnp.where(same & (n_empty == 0), -jnp.inf, log_accept)
     return Proposal(new_z, log_accept, same)
+
+
+def metropolis_moves(z, key, propose_fn, n_moves: int):
+    """``n_moves`` Metropolis-Hastings moves in turn, each from ``propose_fn(z, key) ->
+    Proposal``: the new z and the number accepted."""
+
+    def move(carry, k):
+        z, n = carry
+        k_prop, k_acc = jax.random.split(k)
+        prop = propose_fn(z, k_prop)
+        accept = jnp.log(jax.random.uniform(k_acc, minval=1e-38)) < prop.log_accept
+        return (jnp.where(accept, prop.z, z), n + accept), None
+
+    (z, n), _ = jax.lax.scan(move, (z, jnp.zeros((), jnp.int32)), jax.random.split(key, n_moves))
+    return z, n
 
 
 def split_merge(z, key, arrays: SweepArrays, cfg: GibbsConfig, lik_beta=1.0, inv_t=1.0):
@@ -169,11 +195,6 @@ def split_merge_moves(z, key, arrays, cfg, n_moves: int, lik_beta=1.0, inv_t=1.0
     and the number accepted."""
     if n_moves == 0 or cfg.num_obs < 2:
         return z, jnp.zeros((), jnp.int32)
-
-    def move(carry, k):
-        z, n = carry
-        z, ok = split_merge(z, k, arrays, cfg, lik_beta, inv_t)
-        return (z, n + ok), None
-
-    (z, n), _ = jax.lax.scan(move, (z, jnp.zeros((), jnp.int32)), jax.random.split(key, n_moves))
-    return z, n
+    return metropolis_moves(
+        z, key, lambda x, k: propose(x, k, arrays, cfg, lik_beta, inv_t), n_moves
+    )

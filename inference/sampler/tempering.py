@@ -68,7 +68,7 @@ def tempered_state(replicas: GibbsState, rng_key: jax.Array) -> TemperedState:
     )
 
 
-def _swap_permutation(lik: jnp.ndarray, betas: jnp.ndarray, parity, u: jnp.ndarray):
+def swap_permutation(lik: jnp.ndarray, betas: jnp.ndarray, parity, u: jnp.ndarray):
     """Which replica's state each slot takes after this sweep's swaps, and the accepted pairs."""
     n = lik.shape[0]
     pairs = jnp.arange(n - 1)
@@ -113,7 +113,7 @@ def tempered_step(
     reps = jax.vmap(lambda s, h, b: block_theta_step(s, h, arrays, cfg, b))(reps, halves, betas)
     key, sub = jax.random.split(state.rng_key)
     u = jax.random.uniform(sub, (betas.shape[0] - 1,), minval=1e-12)
-    perm, accept = _swap_permutation(reps.log_lik, betas, reps.iteration[0] % 2, u)
+    perm, accept = swap_permutation(reps.log_lik, betas, reps.iteration[0] % 2, u)
     moved = jax.tree.map(
         lambda x: x[perm], (reps.latent, reps.log_joint, reps.log_lik, reps.n_occupied)
     )

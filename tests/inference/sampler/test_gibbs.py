@@ -296,18 +296,18 @@ def test_tempered_sampler_matches_exact_posterior(family: str) -> None:
 
 
 def test_swaps_follow_the_metropolis_rule() -> None:
-    from cbnirl.inference.sampler.tempering import _swap_permutation
+    from cbnirl.inference.sampler.tempering import swap_permutation
 
     lik = jnp.asarray([-10.0, -5.0, -20.0, -1.0])
     betas = jnp.asarray([1.0, 0.5, 0.25, 0.1])
     # Even pairs (0,1) and (2,3): (0,1) has log ratio 0.5 * 5 > 0: always; (2,3): 0.15 * 19 > 0.
-    perm, acc = _swap_permutation(lik, betas, 0, jnp.full(3, 0.999))
+    perm, acc = swap_permutation(lik, betas, 0, jnp.full(3, 0.999))
     np.testing.assert_array_equal(np.asarray(perm), [1, 0, 3, 2])
     np.testing.assert_array_equal(np.asarray(acc), [True, False, True])
     # Odd pair (1,2): log ratio 0.25 * (-15) = -3.75: accepted only if log u < -3.75.
-    perm, acc = _swap_permutation(lik, betas, 1, jnp.asarray([0.5, 0.03, 0.5]))
+    perm, acc = swap_permutation(lik, betas, 1, jnp.asarray([0.5, 0.03, 0.5]))
     np.testing.assert_array_equal(np.asarray(perm), [0, 1, 2, 3])
-    perm, acc = _swap_permutation(lik, betas, 1, jnp.asarray([0.5, 0.02, 0.5]))
+    perm, acc = swap_permutation(lik, betas, 1, jnp.asarray([0.5, 0.02, 0.5]))
     np.testing.assert_array_equal(np.asarray(perm), [0, 2, 1, 3])
 
 

@@ -1,0 +1,226 @@
+"""The generic blocked Gibbs kernel as a NumPyro ``MCMCKernel``: conditionals read from any model
+whose latent sites are discrete with a finite support (docs/architecture.md, "Generic blocked
+Gibbs")."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from numpyro.infer.mcmc import MCMCKernel
+
+from cbnirl.inference.generic import split_merge as sm
+from cbnirl.inference.generic.mixture import build_table, check_table
+from cbnirl.inference.generic.program import Program, build_program
+from cbnirl.inference.generic.sites import model_spec, prototype, site_log_probs
+from cbnirl.inference.generic.step import GenericKernelState, Moves, step
+from cbnirl.inference.generic.sweep import GenericState, evaluate
+from cbnirl.inference.sampler.state import Anneal
+from cbnirl.inference.sampler.tempering import check_betas
+from cbnirl.models.errors import ModelInputError
+
+
+class GenericGibbs(MCMCKernel):
+    """Blocked Gibbs for any NumPyro model whose latent sites are discrete with finite support.
+
+    Every conditional is computed from the model: a block's candidate values are substituted
+    into it and scored by the log-probabilities of the sites that depend on the block
+    (:mod:`cbnirl.inference.generic.sweep`). A likelihood declared a slot mixture
+    (:mod:`cbnirl.models.annotations`) is tabulated once per fit and checked against the model.
+
+    Parameters
+    ----------
+    model : callable
+        The NumPyro model.
+    blocks : sequence of Block, optional
+        The blocks, in sweep order (default: :func:`~cbnirl.inference.generic.blocks.default_blocks`).
+    anneal : Anneal, optional
+        Annealing for MAP search (the draws are then NOT posterior samples).
+    betas : tuple of float, optional
+        Parallel tempering: likelihood powers of every chain's replicas, the first 1. The
+        likelihood is the model's observed sites.
+    split_merge : int
+        Split-merge moves per sweep (:mod:`cbnirl.inference.generic.split_merge`); they need a
+        declared slot mixture with exchangeable slots.
+    split_merge_replicas : int, optional
+        With tempering, the moves run on this many of the coldest replicas (default: all).
+
+    Notes
+    -----
+    Runs under ``numpyro.infer.MCMC`` (vectorized chains vmap the kernel) and as the discrete
+    block of a ``numpyro.infer.Gibbs`` composite whose other block samples continuous sites
+    with NUTS (:func:`cbnirl.inference.generic.compose.with_nuts`).
+    """
+
+    sample_field = "latent"
+
+    def __init__(
+        self,
+        model,
+        blocks=None,
+        anneal: Anneal | None = None,
+        betas=None,
+        split_merge: int = 0,
+        split_merge_replicas: int | None = None,
+    ) -> None:
+        if anneal is not None and betas is not None:
+            raise ValueError("annealing (MAP search) and tempering do not combine")
+        if not (isinstance(split_merge, int) and split_merge >= 0):
+            raise ValueError(f"split_merge: expected moves per sweep >= 0, got {split_merge!r}")
+        n = split_merge_replicas
+        if n is not None and not (isinstance(n, int) and n >= 1):
+            raise ValueError(f"split_merge_replicas: expected at least 1, got {n!r}")
+        self.model = model
+        self.blocks = None if blocks is None else tuple(blocks)
+        self.anneal = anneal
+        self.betas = (1.0,) if betas is None else check_betas(betas)
+        self.split_merge = split_merge
+        self.split_merge_replicas = split_merge_replicas
+        self._prog: Program | None = None
+
+    @property
+    def default_fields(self) -> tuple[str, ...]:
+        return ("latent", "log_joint", "n_occupied")
+
+    @property
+    def program(self) -> Program | None:
+        """The plan of the model being sampled (after ``init``)."""
+        return self._prog
+
+    def _moves(self) -> Moves:
+        n = len(self.betas) if self.split_merge_replicas is None else self.split_merge_replicas
+        return Moves(self.betas, self.anneal, self.split_merge, n if self.split_merge else 0)
+
+    def init(self, rng_key, num_warmup, init_params, model_args, model_kwargs):
+        kwargs = dict(model_kwargs or {})
+        batched = jnp.ndim(rng_key) == 2
+        keys = rng_key if batched else rng_key[None]
+        trace = prototype(self.model, model_args, kwargs, keys[0])
+        spec = model_spec(trace, kwargs)
+        if not spec.latent:
+            raise ModelInputError("model: it has no latent discrete sites to sample")
+        example = {s.name: jnp.asarray(trace[s.name]["value"]) for s in spec.latent}
+        self._prog = prog = build_program(self.model, model_args, kwargs, spec, self.blocks, example)
+        if self.split_merge:
+            reason = prog.split_merge_ready()
+            if reason is not None:
+                raise ModelInputError(f"split-merge: {reason}")
+        n_rep = len(self.betas)
+        starts = []
+        for c, key in enumerate(keys):
+            rep_keys = jax.random.split(key, n_rep + 1)
+            if init_params is None:
+                reps = [self._prior_latent(k) for k in rep_keys[1:]]
+            else:
+                given = {k: jnp.asarray(v)[c] if batched else jnp.asarray(v) for k, v in init_params.items()}
+                reps = [self._given_latent(given)] * n_rep
+            starts.append((reps, rep_keys))
+        table_fn = self._table_fn(prog)
+        table = table_fn(starts[0][0][0])
+        if prog.mixture is not None:
+            check_table(self.model, model_args, kwargs, starts[0][0][:3], prog.mixture, prog.space, table_fn)
+        slot_prior = jnp.zeros((0,), jnp.float32)
+        if self.split_merge:
+            sm.check_exchangeable(prog, starts[0][0][:2])
+            slot_prior = jax.jit(partial(sm.slot_log_prior, prog))(starts[0][0][0])
+        states = [self._state(prog, reps, rk, table, slot_prior) for reps, rk in starts]
+        if batched:
+            return jax.tree.map(lambda *xs: jnp.asarray(np.stack(xs)), *states)
+        return states[0]
+
+    def _prior_latent(self, key) -> dict:
+        trace = prototype(self.model, self._prog.model_args, self._prog.model_kwargs, key)
+        return {s.name: jnp.asarray(trace[s.name]["value"]) for s in self._prog.spec.latent}
+
+    def _given_latent(self, given: dict) -> dict:
+        missing = [s.name for s in self._prog.spec.latent if s.name not in given]
+        if missing:
+            raise ModelInputError(f"init_params: missing latent sites {missing}")
+        return {s.name: jnp.asarray(given[s.name], s.dtype) for s in self._prog.spec.latent}
+
+    @staticmethod
+    def _table_fn(prog: Program):
+        if prog.mixture is None:
+            return lambda latent: jnp.zeros((0, 0), jnp.float32)
+        return jax.jit(
+            lambda latent: build_table(
+                prog.model, prog.model_args, prog.model_kwargs, latent, prog.mixture, prog.space
+            )
+        )
+
+    def _state(self, prog, reps, rep_keys, table, slot_prior) -> GenericKernelState:
+        ev = jax.jit(partial(evaluate, prog))
+        states = []
+        for latent, key in zip(reps, rep_keys[1:], strict=True):
+            lj, lik, occ = ev(latent)
+            states.append(GenericState(latent, lj, lik, occ, jnp.zeros((), jnp.int32), key))
+        stacked = jax.tree.map(lambda *xs: jnp.stack(xs), *states)
+        return GenericKernelState(
+            latent=states[0].latent,
+            log_joint=states[0].log_joint,
+            n_occupied=states[0].n_occupied,
+            replicas=stacked,
+            swaps=jnp.zeros(len(self.betas) - 1, jnp.int32),
+            table=table,
+            slot_prior=slot_prior,
+            rng_key=rep_keys[0],
+        )
+
+    def _bound(self, model_args, model_kwargs) -> Program:
+        return dataclasses.replace(
+            self._prog, model_args=tuple(model_args), model_kwargs=dict(model_kwargs or {})
+        )
+
+    def sample(self, state: GenericKernelState, model_args, model_kwargs) -> GenericKernelState:
+        prog = self._bound(model_args, model_kwargs)
+        fn = partial(step, prog, moves=self._moves())
+        if jnp.ndim(state.rng_key) == 2:
+            return jax.vmap(fn)(state)
+        return fn(state)
+
+    def refresh(self, state: GenericKernelState, model_args, model_kwargs) -> GenericKernelState:
+        """Rebuild the mixture table and the replicas' densities under new conditioning values
+        (a ``numpyro.infer.Gibbs`` composite calls this when its other blocks move)."""
+        prog = self._bound(model_args, model_kwargs)
+
+        def one(s: GenericKernelState) -> GenericKernelState:
+            table = s.table
+            if prog.mixture is not None:
+                table = build_table(
+                    prog.model, prog.model_args, prog.model_kwargs, s.latent, prog.mixture, prog.space
+                )
+            lj, lik, occ = jax.vmap(partial(evaluate, prog))(s.replicas.latent)
+            reps = s.replicas._replace(log_joint=lj, log_lik=lik, n_occupied=occ)
+            return s._replace(table=table, replicas=reps, log_joint=lj[0], n_occupied=occ[0])
+
+        if jnp.ndim(state.rng_key) == 2:
+            return jax.vmap(one)(state)
+        return one(state)
+
+    def wrap_model(self, wrapper) -> GenericGibbs:
+        kernel = copy.copy(self)
+        kernel.model = wrapper(self.model)
+        kernel._prog = None
+        return kernel
+
+    def get_constrain_fn(self, model_args, model_kwargs):
+        return lambda z: z
+
+    def postprocess_fn(self, model_args, model_kwargs):
+        """Adds the model's deterministic sites (e.g. a partition computed from other sites)."""
+        if self._prog is None or not self._prog.spec.deterministic:
+            return lambda z: z
+        model, kwargs = self.model, dict(model_kwargs or {})
+
+        def fn(z):
+            _, det = site_log_probs(model, model_args, kwargs, z)
+            return {**z, **det}
+
+        return fn
+
+    def get_diagnostics_str(self, state: GenericKernelState) -> str:
+        return f"{int(state.n_occupied)} partitions, log joint {float(state.log_joint):.1f}"
