@@ -82,6 +82,27 @@ class TruncatedPartition(Distribution):
         counts = block_counts(value, self.num_slots)
         return log_eppf(counts, self.eta, self.discount) + log_labelling(counts)
 
+    def element_log_probs(self, value: jnp.ndarray, index) -> jnp.ndarray:
+        """``log_prob`` of ``value`` with element ``index`` set to each label ``0 .. K - 1``,
+        ``(K,)``: one element's labels given the others (what the generic Gibbs kernel asks of
+        a site that offers it), in O(N + K) rather than K evaluations of :meth:`log_prob`.
+
+        From the counts c without the element: joining an occupied block k multiplies the EPPF
+        by ``c_k - d``, opening one by ``eta + J d`` and one labelling by ``1 / (K - J)``; either
+        way the rising factorial gains ``eta + N - 1``.
+        """
+        k, d = self.num_slots, self.discount
+        options = jnp.arange(k)
+        if self.num_items == 1:  # no other element: every label opens the first block
+            return jnp.full((k,), -jnp.log(k))
+        counts = block_counts(value, k) - (options == value[index])
+        occupied = counts > 0
+        n_blocks = occupied.sum()
+        base = log_eppf(counts, self.eta, d) + log_labelling(counts)
+        join = jnp.log(jnp.maximum(counts - d, 1e-30))
+        open_ = jnp.log(self.eta + n_blocks * d) - jnp.log(jnp.maximum(k - n_blocks, 1))
+        return base + jnp.where(occupied, join, open_) - jnp.log(self.eta + self.num_items - 1.0)
+
     def sample(self, key: jax.Array, sample_shape: tuple = ()) -> jnp.ndarray:
         """Sequential seating; a new block takes a uniformly chosen empty slot.
 

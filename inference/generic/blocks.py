@@ -90,9 +90,14 @@ class BlockPlan(NamedTuple):
     block: Block
     n_slices: int
     candidates: dict  # site -> (C, *slice shape) candidate values, jointly indexed
-    direct: tuple[str, ...]  # sites scored by evaluating the model per candidate
+    direct: tuple[str, ...]  # sites scored by evaluating the model once per candidate
     direct_lik: tuple[str, ...]  # among them, the likelihood sites (raised to a power)
     role: str  # how the mixture table scores it: "slots", "selector", "ancestor" or "none"
+    # Block sites of the block's plate whose distribution depends on no latent site: element j
+    # of their log-probability is all that depends on slice j, tabulated (C, slices) per fit.
+    static: tuple[str, ...] = ()
+    # The block's own site, when its distribution offers ``element_log_probs(value, index)``.
+    element: str | None = None
 
 
 def candidates(spec: ModelSpec, block: Block) -> tuple[int, dict]:

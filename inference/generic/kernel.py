@@ -16,12 +16,16 @@ from numpyro.infer.mcmc import MCMCKernel
 from cbnirl.inference.generic import split_merge as sm
 from cbnirl.inference.generic.mixture import build_table, check_table
 from cbnirl.inference.generic.program import Program, build_program
-from cbnirl.inference.generic.sites import model_spec, prototype, site_log_probs
+from cbnirl.inference.generic.sites import abstract_trace, model_spec, prototype, site_log_probs
 from cbnirl.inference.generic.step import GenericKernelState, Moves, step
-from cbnirl.inference.generic.sweep import GenericState, evaluate
+from cbnirl.inference.generic.sweep import GenericState, evaluate, static_table
 from cbnirl.inference.sampler.state import Anneal
 from cbnirl.inference.sampler.tempering import check_betas
 from cbnirl.models.errors import ModelInputError
+
+
+def _statics(prog: Program, latent: dict) -> tuple:
+    return tuple(static_table(prog, plan, latent) for plan in prog.plans)
 
 
 class GenericGibbs(MCMCKernel):
@@ -99,35 +103,42 @@ class GenericGibbs(MCMCKernel):
         kwargs = dict(model_kwargs or {})
         batched = jnp.ndim(rng_key) == 2
         keys = rng_key if batched else rng_key[None]
-        trace = prototype(self.model, model_args, kwargs, keys[0])
+        trace = abstract_trace(self.model, model_args, kwargs)
         spec = model_spec(trace, kwargs)
         if not spec.latent:
             raise ModelInputError("model: it has no latent discrete sites to sample")
-        example = {s.name: jnp.asarray(trace[s.name]["value"]) for s in spec.latent}
-        self._prog = prog = build_program(self.model, model_args, kwargs, spec, self.blocks, example)
+        example = {s.name: jnp.zeros(s.shape, s.dtype) for s in spec.latent}
+        fns = {s.name: trace[s.name]["fn"] for s in spec.latent}
+        self._prog = prog = build_program(
+            self.model, model_args, kwargs, spec, self.blocks, example, fns
+        )
         if self.split_merge:
             reason = prog.split_merge_ready()
             if reason is not None:
                 raise ModelInputError(f"split-merge: {reason}")
         n_rep = len(self.betas)
+        draw = jax.jit(self._prior_latent)  # compiled once, run per chain and replica
         starts = []
         for c, key in enumerate(keys):
             rep_keys = jax.random.split(key, n_rep + 1)
             if init_params is None:
-                reps = [self._prior_latent(k) for k in rep_keys[1:]]
+                reps = [draw(k) for k in rep_keys[1:]]
             else:
                 given = {k: jnp.asarray(v)[c] if batched else jnp.asarray(v) for k, v in init_params.items()}
                 reps = [self._given_latent(given)] * n_rep
             starts.append((reps, rep_keys))
-        table_fn = self._table_fn(prog)
-        table = table_fn(starts[0][0][0])
-        if prog.mixture is not None:
-            check_table(self.model, model_args, kwargs, starts[0][0][:3], prog.mixture, prog.space, table_fn)
+        first = starts[0][0][0]
+        table = self._table_fn(prog)(first)
+        if prog.mixture is not None:  # the table depends on no latent site: one serves all
+            latents = [r for reps, _ in starts[:3] for r in reps[:1]]
+            check_table(self.model, model_args, kwargs, latents, prog.mixture, prog.space, table)
+        statics = jax.jit(partial(_statics, prog))(first)
         slot_prior = jnp.zeros((0,), jnp.float32)
         if self.split_merge:
-            sm.check_exchangeable(prog, starts[0][0][:2])
-            slot_prior = jax.jit(partial(sm.slot_log_prior, prog))(starts[0][0][0])
-        states = [self._state(prog, reps, rk, table, slot_prior) for reps, rk in starts]
+            sm.check_exchangeable(prog, [r for reps, _ in starts[:2] for r in reps[:1]])
+            slot_prior = jax.jit(partial(sm.slot_log_prior, prog))(first)
+        ev = jax.jit(partial(evaluate, prog))
+        states = [self._state(ev, reps, rk, (table, statics, slot_prior)) for reps, rk in starts]
         if batched:
             return jax.tree.map(lambda *xs: jnp.asarray(np.stack(xs)), *states)
         return states[0]
@@ -152,8 +163,8 @@ class GenericGibbs(MCMCKernel):
             )
         )
 
-    def _state(self, prog, reps, rep_keys, table, slot_prior) -> GenericKernelState:
-        ev = jax.jit(partial(evaluate, prog))
+    def _state(self, ev, reps, rep_keys, tables) -> GenericKernelState:
+        table, statics, slot_prior = tables
         states = []
         for latent, key in zip(reps, rep_keys[1:], strict=True):
             lj, lik, occ = ev(latent)
@@ -166,6 +177,7 @@ class GenericGibbs(MCMCKernel):
             replicas=stacked,
             swaps=jnp.zeros(len(self.betas) - 1, jnp.int32),
             table=table,
+            statics=statics,
             slot_prior=slot_prior,
             rng_key=rep_keys[0],
         )
@@ -195,7 +207,13 @@ class GenericGibbs(MCMCKernel):
                 )
             lj, lik, occ = jax.vmap(partial(evaluate, prog))(s.replicas.latent)
             reps = s.replicas._replace(log_joint=lj, log_lik=lik, n_occupied=occ)
-            return s._replace(table=table, replicas=reps, log_joint=lj[0], n_occupied=occ[0])
+            return s._replace(
+                table=table,
+                statics=_statics(prog, s.latent),
+                replicas=reps,
+                log_joint=lj[0],
+                n_occupied=occ[0],
+            )
 
         if jnp.ndim(state.rng_key) == 2:
             return jax.vmap(one)(state)

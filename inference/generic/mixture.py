@@ -96,19 +96,23 @@ def mixture_terms(table, space: SlotSpace, latent: dict, selector: jnp.ndarray) 
     return table[slot[selector], jnp.arange(selector.shape[0])]
 
 
-def check_table(model, model_args, model_kwargs, latents, mixture: Mixture, space, table_fn):
-    """Raise :class:`ModelInputError` unless the table reproduces the model's own terms at each
+def check_table(model, model_args, model_kwargs, latents, mixture: Mixture, space, table):
+    """Raise :class:`ModelInputError` unless ``table`` reproduces the model's own terms at each
     of ``latents`` (e.g. prior draws): the declaration is what makes the table exact."""
-    for latent in latents:
+
+    @jax.jit
+    def both(latent):
         lp, _ = site_log_probs(model, model_args, model_kwargs, latent)
-        direct = np.asarray(sum(jnp.reshape(lp[s], (-1,)) for s in mixture.sites))
+        direct = sum(jnp.reshape(lp[s], (-1,)) for s in mixture.sites)
         sel = selector_values(model, model_args, model_kwargs, latent, mixture, None)
-        read = np.asarray(mixture_terms(table_fn(latent), space, latent, jnp.asarray(sel)))
+        return direct, mixture_terms(table, space, latent, jnp.asarray(sel))
+
+    for latent in latents:
+        direct, read = (np.asarray(x) for x in both(latent))
         scale = np.maximum(1.0, np.abs(direct))
-        bad = np.abs(read - direct) > 1e-4 * scale
-        finite = np.isfinite(direct) | np.isfinite(read)
-        if np.any(bad & finite):
-            i = int(np.argmax(bad & finite))
+        bad = (np.abs(read - direct) > 1e-4 * scale) & (np.isfinite(direct) | np.isfinite(read))
+        if np.any(bad):
+            i = int(np.argmax(bad))
             raise ModelInputError(
                 f"slot mixture: sites {list(mixture.sites)} are declared to depend on plate "
                 f"{mixture.plate!r} only through slot {mixture.selector}[i], but at a prior draw "

@@ -59,7 +59,9 @@ class Program:
 
     def partition_sites(self) -> tuple[str, ...]:
         """The sites that score the selector besides the mixture (its prior)."""
-        return next(p.direct for p in self.plans if p.role == "selector")
+        plan = next(p for p in self.plans if p.role == "selector")
+        own = () if plan.element is None else (plan.element,)
+        return (*plan.direct, *plan.static, *own)
 
 
 def _roles(block: Block, mixture: Mixture | None, ancestors: frozenset, latent: set) -> str:
@@ -75,8 +77,11 @@ def _roles(block: Block, mixture: Mixture | None, ancestors: frozenset, latent: 
     return "none"
 
 
-def build_program(model, model_args, model_kwargs, spec: ModelSpec, blocks, latent: dict) -> Program:
-    """Plan the blocks of ``model`` (``blocks=None``: :func:`default_blocks`)."""
+def build_program(
+    model, model_args, model_kwargs, spec: ModelSpec, blocks, latent: dict, fns: dict
+) -> Program:
+    """Plan the blocks of ``model`` (``blocks=None``: :func:`default_blocks`); ``fns`` are the
+    latent sites' distributions in a prototype trace."""
     blocks = default_blocks(spec) if blocks is None else tuple(blocks)
     check_blocks(spec, blocks)
     names = {s.name for s in spec.latent}
@@ -115,8 +120,16 @@ def build_program(model, model_args, model_kwargs, spec: ModelSpec, blocks, late
         dependent = [t for t, d in deps.items() if d & set(block.sites)]
         if role != "none":
             dependent = [t for t in dependent if t not in mixture.sites]
+        static = tuple(
+            t for t in dependent if block.plate is not None and t in block.sites and deps[t] <= {t}
+        )
+        own = block.sites[0]
+        element = None
+        if block.plate is None and own in dependent and hasattr(fns[own], "element_log_probs"):
+            element = own
+        dependent = [t for t in dependent if t not in static and t != element]
         lik = tuple(t for t in dependent if t in spec.likelihood)
-        plans.append(BlockPlan(block, n, cands, tuple(dependent), lik, role))
+        plans.append(BlockPlan(block, n, cands, tuple(dependent), lik, role, static, element))
     if mixture is not None:
         sel_site = next((s for s in spec.latent if s.name == mixture.selector), None)
         if sel_site is not None and (sel_site.lower != 0 or sel_site.size != mixture.num_slots):

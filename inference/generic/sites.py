@@ -87,6 +87,21 @@ def prototype(model: Callable, model_args, model_kwargs, key=None) -> dict:
     return handlers.trace(handlers.seed(model, key)).get_trace(*model_args, **model_kwargs)
 
 
+def abstract_trace(model: Callable, model_args, model_kwargs) -> dict:
+    """The model's trace with abstract values: its sites, shapes, distributions' types and
+    supports, without running it (read only these: the values are tracers)."""
+    box = {}
+
+    def run(key):
+        box["trace"] = prototype(model, model_args, model_kwargs, key)
+        return {
+            k: v["value"] for k, v in box["trace"].items() if v["type"] in ("sample", "deterministic")
+        }
+
+    jax.eval_shape(run, jax.random.PRNGKey(0))
+    return box["trace"]
+
+
 def model_spec(trace: dict, model_kwargs: dict) -> ModelSpec:
     """Read a :class:`ModelSpec` off a prototype trace.
 
@@ -115,12 +130,10 @@ def model_spec(trace: dict, model_kwargs: dict) -> ModelSpec:
                 f"site {name!r} is continuous: sample it with NUTS in a numpyro.infer.Gibbs "
                 "composite (cbnirl.inference.generic.compose)"
             )
-        value = jnp.asarray(site["value"])
+        shape, dtype = tuple(jnp.shape(site["value"])), str(jnp.result_type(site["value"]))
         lo, size = _element_support(name, fn.support)
         ev = len(fn.event_shape)
-        latent.append(
-            SiteSpec(name, value.shape, ev, _plates(site, value.ndim, ev), lo, size, str(value.dtype))
-        )
+        latent.append(SiteSpec(name, shape, ev, _plates(site, len(shape), ev), lo, size, dtype))
     return ModelSpec(tuple(latent), tuple(likelihood), tuple(prior), tuple(det), _mixture(trace, latent))
 
 

@@ -35,20 +35,24 @@ class GenericKernelState(NamedTuple):
     replicas: GenericState  # every field with a leading (R,) axis
     swaps: jnp.ndarray  # (R - 1,) accepted swaps of each neighbouring pair
     table: jnp.ndarray  # (V, N) the slot mixture's table; (0, 0) without one
+    statics: tuple  # per block, its static sites' table (C, slices); (0, 0) without
     slot_prior: jnp.ndarray  # (V,) one slot's normalised log prior, for split-merge; (0,)
     rng_key: jax.Array
 
 
-def replica_sweep(prog: Program, rep: GenericState, table, slot_prior, beta, moves: Moves, sm_on: bool):
+def replica_sweep(
+    prog: Program, rep: GenericState, tables: tuple, beta, moves: Moves, sm_on: bool
+) -> GenericState:
     """One sweep of one replica at likelihood power ``beta``."""
     key, sub = jax.random.split(rep.rng_key)
     keys = jax.random.split(sub, len(prog.plans) + 1)
     inv_t = inverse_temperature(rep.iteration, moves.anneal)
+    table, statics, slot_prior = tables
     latent = rep.latent
     for b, plan in enumerate(prog.plans):
         if sm_on and moves.split_merge and plan.role == "slots":
             latent = sm.moves(prog, latent, table, slot_prior, keys[-1], moves.split_merge, beta, inv_t)
-        latent = block_step(prog, plan, latent, table, keys[b], beta, inv_t)
+        latent = block_step(prog, plan, latent, table, statics[b], keys[b], beta, inv_t)
     log_joint, log_lik, occupied = evaluate(prog, latent)
     return GenericState(latent, log_joint, log_lik, occupied, rep.iteration + 1, key)
 
@@ -60,9 +64,10 @@ def step(prog: Program, state: GenericKernelState, moves: Moves) -> GenericKerne
 
     def sweep(reps, b, on):
         return jax.vmap(
-            lambda r, beta: replica_sweep(prog, r, state.table, state.slot_prior, beta, moves, on)
+            lambda r, beta: replica_sweep(prog, r, tables, beta, moves, on)
         )(reps, b)
 
+    tables = (state.table, state.statics, state.slot_prior)
     reps = state.replicas
     if 0 < n_sm < len(moves.betas):
         head = sweep(jax.tree.map(lambda x: x[:n_sm], reps), betas[:n_sm], True)

@@ -14,10 +14,12 @@ replica's power ``beta``, and annealing raises everything to ``inv_t``.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+from numpyro import handlers
 
 from cbnirl.inference.generic.blocks import BlockPlan
 from cbnirl.inference.generic.mixture import mixture_terms, selector_values
@@ -67,42 +69,116 @@ def plan_size(cands: dict) -> int:
     return next(iter(cands.values())).shape[0]
 
 
-def slice_logits(prog: Program, plan: BlockPlan, latent: dict, j, table, beta, inv_t):
+def site_fns(prog: Program, latent: dict) -> dict:
+    """The distribution of every sample site at ``latent``."""
+    seeded = handlers.seed(handlers.substitute(prog.model, data=latent), jax.random.PRNGKey(0))
+    trace = handlers.trace(seeded).get_trace(*prog.model_args, **prog.model_kwargs)
+    return {name: site["fn"] for name, site in trace.items() if site["type"] == "sample"}
+
+
+def static_table(prog: Program, plan: BlockPlan, latent: dict) -> jnp.ndarray:
+    """``(C, slices)``: the block's static sites' log-probability at each slice for each
+    candidate (their distributions depend on no latent site, so this holds for the whole fit)."""
+    if not plan.static:
+        return jnp.zeros((0, 0), jnp.float32)
+    fns = site_fns(prog, latent)
+
+    def one(c):
+        total = jnp.zeros((plan.n_slices,), jnp.float32)
+        for name in plan.static:
+            cand = jnp.asarray(plan.candidates[name])[c]
+            value = jnp.broadcast_to(cand, latent[name].shape)
+            total = total + fns[name].log_prob(value).reshape(plan.n_slices)
+        return total
+
+    return jax.vmap(one)(jnp.arange(plan_size(plan.candidates)))
+
+
+def block_context(prog: Program, plan: BlockPlan, latent: dict, table) -> jnp.ndarray:
+    """What a block's slices share, as the block does not change it: for a slot block, every
+    slot's summed mixture terms under every slot value ``(V, K)`` (the members stay put); for
+    the selector's block, each slot's row of the table ``(K,)`` (the slots' values stay put)."""
+    if plan.role == "slots":
+        members = jax.nn.one_hot(_selector(prog, latent), prog.mixture.num_slots, dtype=table.dtype)
+        return table @ members
+    if plan.role == "selector":
+        return prog.space.slot_index(latent)
+    return jnp.zeros((0, 0), jnp.float32)
+
+
+# Above this many candidates a draw goes in two stages (a group, then a candidate in it).
+_ONE_STAGE = 128
+
+
+def draw(logits: jnp.ndarray, u: jnp.ndarray) -> jnp.ndarray:
+    """Exact categorical draw from unnormalised log-probabilities with one uniform: inverse CDF,
+    in two stages over groups of about sqrt(C) candidates when there are many (one cumulative
+    sum over C values costs far more than two over sqrt(C))."""
+    n = logits.shape[-1]
+    if n <= _ONE_STAGE:
+        return sample_logits(logits, u)
+    width = int(math.ceil(math.sqrt(n)))
+    groups = -(-n // width)
+    padded = jnp.concatenate([logits, jnp.full(groups * width - n, -jnp.inf, logits.dtype)])
+    w = jnp.exp(padded - jnp.max(logits)).reshape(groups, width)
+    totals = w.sum(axis=1)
+    cum = jnp.cumsum(totals)
+    target = u * cum[-1]
+    # rounding can carry a draw past the last candidate of positive weight: clamp to it
+    last_group = jnp.max(jnp.where(totals > 0, jnp.arange(groups), 0))
+    group = jnp.minimum(jnp.sum(cum < target), last_group)
+    inner = jnp.cumsum(w[group])
+    rest = target - (cum[group] - totals[group])
+    last = jnp.max(jnp.where(w[group] > 0, jnp.arange(width), 0))
+    pick = jnp.minimum(jnp.sum(inner < rest), last)
+    return (group * width + pick).astype(jnp.int32)
+
+
+def slice_logits(prog: Program, plan: BlockPlan, latent: dict, j, table, static, shared, beta, inv_t):
     """Unnormalised log conditional of slice ``j`` of a block over its candidates ``(C,)``."""
     cands = {k: jnp.asarray(v) for k, v in plan.candidates.items()}
     n_cand = plan_size(cands)
     prior_sites = [s for s in plan.direct if s not in plan.direct_lik]
+    score = jnp.zeros((n_cand,), jnp.float32)
+    lik = jnp.zeros((n_cand,), jnp.float32)
+    if plan.direct or plan.role == "ancestor":
 
-    def one(c):
-        lat = dict(latent)
-        for name in plan.block.sites:
-            lat[name] = _set(latent[name], plan, j, cands[name][c])
-        lp, det = prog.log_probs(lat)
-        score = sum((jnp.sum(lp[s]) for s in prior_sites), jnp.zeros(()))
-        lik = sum((jnp.sum(lp[s]) for s in plan.direct_lik), jnp.zeros(()))
-        if plan.role == "ancestor":
-            sel = det[prog.mixture.selector] if prog.mixture.selector in det else lat[prog.mixture.selector]
-            lik = lik + jnp.sum(mixture_terms(table, prog.space, lat, sel))
-        return score, lik
+        def one(c):
+            lat = dict(latent)
+            for name in plan.block.sites:
+                lat[name] = _set(latent[name], plan, j, cands[name][c])
+            lp, det = prog.log_probs(lat)
+            prior = sum((jnp.sum(lp[s]) for s in prior_sites), jnp.zeros(()))
+            like = sum((jnp.sum(lp[s]) for s in plan.direct_lik), jnp.zeros(()))
+            if plan.role == "ancestor":
+                sel = det.get(prog.mixture.selector, lat.get(prog.mixture.selector))
+                like = like + jnp.sum(mixture_terms(table, prog.space, lat, sel))
+            return prior, like
 
-    score, lik = jax.vmap(one)(jnp.arange(n_cand))
+        prior, like = jax.vmap(one)(jnp.arange(n_cand))
+        score, lik = score + prior, lik + like
+    if plan.static:
+        score = score + static[:, j]
+    if plan.element is not None:
+        fn = site_fns(prog, latent)[plan.element]
+        score = score + fn.element_log_probs(latent[plan.element].reshape(-1), j)
     if plan.role == "slots":
-        members = (_selector(prog, latent) == j).astype(table.dtype)
-        lik = lik + (table @ members)[_slot_rows(prog, plan, latent, j, cands)]
+        lik = lik + shared[_slot_rows(prog, plan, latent, j, cands), j]
     elif plan.role == "selector":
-        slot = prog.space.slot_index(latent)
-        lik = lik + table[slot[cands[plan.block.sites[0]]], j]
+        lik = lik + table[shared[cands[plan.block.sites[0]]], j]
     return (score + beta * lik) * inv_t
 
 
-def block_step(prog: Program, plan: BlockPlan, latent: dict, table, key, beta, inv_t) -> dict:
+def block_step(prog: Program, plan: BlockPlan, latent: dict, table, static, key, beta, inv_t):
     """Draw every slice of one block in turn from its exact conditional."""
     u = jax.random.uniform(key, (plan.n_slices,), minval=2.0**-24, maxval=1.0)
     cands = {k: jnp.asarray(v) for k, v in plan.candidates.items()}
+    shared = block_context(prog, plan, latent, table)
 
     def visit(lat, x):
         j, uj = x
-        pick = sample_logits(slice_logits(prog, plan, lat, j, table, beta, inv_t), uj)
+        logits = slice_logits(prog, plan, lat, j, table, static, shared, beta, inv_t)
+        pick = draw(logits, uj)
         lat = dict(lat)
         for name in plan.block.sites:
             lat[name] = _set(lat[name], plan, j, cands[name][pick])
