@@ -1,15 +1,20 @@
 """Named model variants: CBN-IRL, BN-IRL and friends, chosen by name (``--method NAME``).
 
-A variant is a NumPyro model with the sites of :func:`~cbnirl.models.model.cbnirl_model`
-(``z``, ``g`` and, with constraints, ``c`` and ``m``), a constraint family (which Q tables it
-needs) and partition-prior settings. To add one::
+A variant is a NumPyro model ``model(data: ModelData, hyper: Hyper)``, a constraint family
+(which Q tables it needs), partition-prior settings and, optionally, the blocks the generic
+kernel draws. To add one, in the package or in a plugin file passed to ``cbnirl fit --variants
+FILE.py``::
 
-    from cbnirl.models.variants import Variant, register_variant
+    from cbnirl.models import Variant, register_variant
     register_variant(Variant("cbnirl-py05", family="all", discount=0.5,
                              description="CBN-IRL with a heavier-tailed Pitman-Yor prior"))
 
-The blocked Gibbs kernel samples any variant that keeps these sites; a model with other latent
-sites needs conditionals of its own.
+What samples it (:mod:`cbnirl.inference.kernels`): the generic blocked Gibbs kernel samples any
+model whose latent sites are discrete with a finite support, every conditional read from the
+model itself; continuous latent sites go to NUTS inside the sweep. The fast kernel is a
+specialisation of :func:`~cbnirl.models.model.cbnirl_model` alone, tested to give the generic
+kernel's conditionals: ``--kernel auto`` (the default) uses it for the variants whose model is
+``cbnirl_model`` and the generic kernel for every other model.
 """
 
 from __future__ import annotations
@@ -33,7 +38,9 @@ class Variant:
         ``"subsets"`` (one switch per feature) or ``"none"`` (BN-IRL).
     discount : Pitman-Yor discount of the partition prior (0: the CRP).
     description : one line for ``--help`` and reports.
-    model : the NumPyro model function.
+    model : the NumPyro model function, ``model(data: ModelData, hyper: Hyper)``.
+    blocks : the generic kernel's blocks for this model, in sweep order
+        (:class:`cbnirl.inference.generic.blocks.Block`); ``None``: its default blocks.
     """
 
     name: str
@@ -41,6 +48,7 @@ class Variant:
     discount: float = 0.0
     description: str = ""
     model: Callable = field(default=cbnirl_model, compare=False)
+    blocks: tuple | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         if self.family not in FAMILIES:

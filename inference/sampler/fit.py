@@ -1,4 +1,5 @@
-"""Fitting a model variant to a problem: chains of the blocked Gibbs sampler under NumPyro MCMC."""
+"""Fitting a model variant to a problem: chains of a blocked Gibbs kernel (the fast one or the
+generic one, :mod:`cbnirl.inference.kernels`) under NumPyro MCMC."""
 
 from __future__ import annotations
 
@@ -11,8 +12,9 @@ import jax.numpy as jnp
 import numpy as np
 from numpyro.infer import MCMC
 
+from cbnirl.inference.generic.compose import continuous_sites, with_nuts
+from cbnirl.inference.kernels import make_kernel, resolve_kernel
 from cbnirl.inference.sampler.gibbs import Anneal
-from cbnirl.inference.sampler.kernel import BlockedGibbs
 from cbnirl.inference.sampler.posterior import Derived, Mode, derived, posterior_mode
 from cbnirl.inference.sampler.tempering import check_betas
 from cbnirl.models.errors import ModelInputError
@@ -50,6 +52,9 @@ class FitConfig:
     split_merge: int = 0
     # With tempering, the moves run on this many of the coldest replicas (None: all of them).
     split_merge_replicas: int | None = None
+    # Which kernel samples the model: "auto" (the fast one where one is registered for the
+    # variant's model), "fast" or "generic" (cbnirl.inference.kernels).
+    kernel: str = "auto"
 
     def __post_init__(self) -> None:
         if self.tempering is not None:  # JSON gives a list back
@@ -84,7 +89,8 @@ class FitConfig:
         n = self.split_merge_replicas
         if n is not None and not (isinstance(n, int) and n >= 1):
             raise ModelInputError(f"split_merge_replicas: expected at least 1, got {n!r}")
-        get_variant(self.method)
+        variant = get_variant(self.method)
+        resolve_kernel(self.kernel, variant.model, variant.blocks)
         if self.tempering is not None:
             try:
                 check_betas(self.tempering)
@@ -104,6 +110,7 @@ class FitResult(NamedTuple):
     config: FitConfig
     table: np.ndarray  # (2**n_switches, M) constraint rows of the Q tables
     seconds: float
+    kernel: str = "fast"  # the kernel that ran: "fast" or "generic"
 
 
 def model_inputs(problem: Problem, qtables: QTables, cfg: FitConfig) -> tuple[ModelData, Hyper]:
@@ -146,27 +153,42 @@ def fit(problem: Problem, qtables: QTables, cfg: FitConfig, progress: bool = Tru
     anneal = None
     if cfg.anneal_final_temperature is not None:
         anneal = Anneal(cfg.warmup // 2, cfg.warmup, cfg.anneal_final_temperature)
+    kernel_name = resolve_kernel(cfg.kernel, variant.model, variant.blocks)
+    kernel = make_kernel(
+        kernel_name,
+        variant.model,
+        variant.blocks,
+        anneal=anneal,
+        betas=cfg.tempering,
+        split_merge=cfg.split_merge,
+        split_merge_replicas=cfg.split_merge_replicas,
+    )
+    chain_method, fields = cfg.chain_method, ("log_joint",)
+    if kernel_name == "generic" and continuous_sites(variant.model, (data, hyper)):
+        if cfg.tempering is not None or anneal is not None:
+            raise ModelInputError(
+                f"method: {variant.name!r} has continuous sites, sampled by NUTS; tempering and "
+                "annealing need a model with discrete sites only"
+            )
+        # numpyro's Gibbs composite takes one key per run, so its chains run one by one
+        kernel, kernel_name = with_nuts(kernel), "generic+nuts"
+        chain_method, fields = "sequential", ("block_states.0.log_joint",)
     mcmc = MCMC(
-        BlockedGibbs(
-            variant.model,
-            anneal=anneal,
-            betas=cfg.tempering,
-            split_merge=cfg.split_merge,
-            split_merge_replicas=cfg.split_merge_replicas,
-        ),
+        kernel,
         num_warmup=cfg.warmup,
         num_samples=cfg.samples,
         num_chains=cfg.chains,
-        chain_method=cfg.chain_method,
+        chain_method=chain_method,
         progress_bar=progress,
     )
     t0 = time.perf_counter()
-    mcmc.run(jax.random.PRNGKey(cfg.seed), data, hyper)
+    mcmc.run(jax.random.PRNGKey(cfg.seed), data, hyper, extra_fields=fields)
     samples = {k: np.asarray(v) for k, v in mcmc.get_samples(group_by_chain=True).items()}
     extra = mcmc.get_extra_fields(group_by_chain=True)
     seconds = time.perf_counter() - t0
     table = np.asarray(data.table)
     d = derived(samples, table)
     return FitResult(
-        samples, np.asarray(extra["log_joint"]), d, posterior_mode(d), cfg, table, seconds
+        samples, np.asarray(extra[fields[0]]), d, posterior_mode(d), cfg, table, seconds,
+        kernel_name,
     )
