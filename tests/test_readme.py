@@ -229,6 +229,15 @@ TOUR_SIZES = {
 }  # fmt: skip
 
 
+PLUGIN = "my_variants.py"  # the README's plugin file, which its tour fits with --variants
+
+
+def readme_plugin() -> str:
+    """The README's Python block that opens with ``# my_variants.py``."""
+    (block,) = [b for b in _blocks(README, "python") if b.startswith(f"# {PLUGIN}")]
+    return block
+
+
 def _cbnirl() -> str | None:
     beside = Path(sys.executable).with_name("cbnirl")
     return str(beside) if beside.exists() else shutil.which("cbnirl")
@@ -240,6 +249,7 @@ def test_tour_runs(tmp_path: Path) -> None:
     exe = _cbnirl()
     if exe is None:
         pytest.skip("the cbnirl entry point is not installed")
+    (tmp_path / PLUGIN).write_text(readme_plugin())
     outputs = []
     for argv in _shell_commands(README):
         key = tuple(argv[:2]) if argv[0] in ("world", "arm") else (argv[0],)
@@ -249,6 +259,8 @@ def test_tour_runs(tmp_path: Path) -> None:
         assert proc.returncode == 0, f"{shlex.join(cmd)}:\n{proc.stderr[-3000:]}"
         outputs.append((key, proc.stdout))
     assert (tmp_path / "runs" / "passage" / "report.html").is_file()
+    late = json.loads((tmp_path / "runs" / "late" / "config.json").read_text())
+    assert late["kernel"] == "generic" and late["variant_files"][0]["path"].endswith(PLUGIN)
     last = {key: out.strip().splitlines()[-1] for key, out in outputs}
     assert "reached_goal" in json.loads(last[("predict",)])
     assert json.loads(last[("arm", "plan")])["n"] == 1

@@ -43,6 +43,40 @@ TEMPERING_HELP = (
 )
 
 
+KERNEL_HELP = "auto: the fast kernel for a model it is registered for, the generic one otherwise"
+VARIANTS_HELP = (
+    "a Python file that registers model variants (cbnirl.models.register_variant), imported "
+    "before --method is read; repeat for several"
+)
+METHOD_HELP = "or a variant a --variants file registers"
+
+
+def add_kernel_and_variants(parser: argparse.ArgumentParser) -> None:
+    """``--kernel`` (``FitConfig.kernel``) and ``--variants FILE.py``, for both fit commands."""
+    from cbnirl.inference.kernels import KERNEL_CHOICES
+
+    parser.add_argument("--kernel", choices=KERNEL_CHOICES, default="auto", help=KERNEL_HELP)
+    parser.add_argument(
+        "--variants", type=Path, action="append", metavar="FILE.py", help=VARIANTS_HELP
+    )
+
+
+def load_plugins(args: argparse.Namespace) -> list[dict] | None:
+    """Import the ``--variants`` files (before ``--method`` is resolved); their config records.
+
+    Raises
+    ------
+    UsageError
+        A file that is missing, not ``.py``, fails to import or registers no variant.
+    """
+    if not args.variants:
+        return None
+    from cbnirl.analysis.jobs.plugins import load_variant_files, variant_file_records
+
+    load_variant_files(args.variants)
+    return variant_file_records(args.variants)
+
+
 def add_split_merge_replicas(parser: argparse.ArgumentParser) -> None:
     """``--split-merge-replicas N`` (``FitConfig.split_merge_replicas``), for both fit commands."""
     parser.add_argument(
@@ -81,7 +115,7 @@ def add_arm_parser(sub: argparse._SubParsersAction) -> None:
     fit.add_argument(
         "--method",
         default=ARM_METHOD,
-        help=f"model variant ({ARM_METHOD}); one of {', '.join(sorted(REGISTRY))}",
+        help=f"model variant ({ARM_METHOD}); one of {', '.join(sorted(REGISTRY))}, {METHOD_HELP}",
     )
     fit.add_argument(
         "--eta", type=float, default=ARM_ETA, help=f"partition concentration ({ARM_ETA:g})"
@@ -105,6 +139,7 @@ def add_arm_parser(sub: argparse._SubParsersAction) -> None:
         "--split-merge", type=int, default=ARM_SPLIT_MERGE, metavar="N", help=SPLIT_MERGE_HELP
     )
     add_split_merge_replicas(fit)
+    add_kernel_and_variants(fit)
     fit.add_argument("--out", type=Path, required=True, help="run directory to create")
     fit.add_argument("--force", action="store_true", help="replace an existing run directory")
     fit.add_argument("--no-progress", action="store_true", help="hide progress bars")
@@ -215,14 +250,19 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     from cbnirl.sim.pipe.world import load_pipe_world
 
     _check_out(args.out, args.force)
+    variant_files = load_plugins(args)  # before --method is resolved
     fit_cfg = arm_fit_config(
         args.method, args.eta, args.alpha, args.truncation, args.chains, args.warmup,
         args.samples, args.seed, args.tempering, args.split_merge, args.split_merge_replicas,
+        args.kernel,
     )  # fmt: skip
     check_n_states(args.n_states)  # before the pipe and demonstration are read
     world = load_pipe_world(args.pipe)
     demo = None if args.demo is None else _demo(args, world)
-    run = fit_arm(world, demo, fit_cfg, args.n_states, progress=not args.no_progress)
+    run = fit_arm(
+        world, demo, fit_cfg, args.n_states, progress=not args.no_progress,
+        variant_files=variant_files,
+    )  # fmt: skip
     out = save_run(run, args.out, force=args.force, report=write_report)
     print_summary(run, json.loads((out / "metrics.json").read_text()))
     print(f"run:    {out}")

@@ -13,10 +13,13 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from cbnirl.analysis.cli.arm import (
+    METHOD_HELP,
     SPLIT_MERGE_HELP,
     add_arm_parser,
+    add_kernel_and_variants,
     add_split_merge_replicas,
     cmd_arm,
+    load_plugins,
 )
 from cbnirl.analysis.cli.predict import add_predict_parser, cmd_predict
 from cbnirl.analysis.errors import RunError, SweepError, UsageError
@@ -89,7 +92,9 @@ def _fit_parser(sub: argparse._SubParsersAction) -> None:
     _problem_args(fit, world_flag=True)
     _mdp_args(fit)
     fit.add_argument(
-        "--method", default="cbnirl", help=f"model variant: {', '.join(sorted(REGISTRY))}"
+        "--method",
+        default="cbnirl",
+        help=f"model variant: {', '.join(sorted(REGISTRY))}, {METHOD_HELP}",
     )
     fit.add_argument("--eta", type=float, default=0.1, help="partition concentration (0.1)")
     fit.add_argument("--alpha", type=float, default=100.0, help="rationality (100)")
@@ -114,6 +119,7 @@ def _fit_parser(sub: argparse._SubParsersAction) -> None:
     )
     fit.add_argument("--split-merge", type=int, default=0, metavar="N", help=SPLIT_MERGE_HELP)
     add_split_merge_replicas(fit)
+    add_kernel_and_variants(fit)
     fit.add_argument("--out", type=Path, required=True, help="run directory to create")
     fit.add_argument("--force", action="store_true", help="replace an existing run directory")
     rep = sub.add_parser("report", help="rebuild report.html of a saved run")
@@ -265,6 +271,7 @@ def _fit_config(args: argparse.Namespace):
         tempering=parse_tempering(args.tempering),
         split_merge=args.split_merge,
         split_merge_replicas=args.split_merge_replicas,
+        kernel=args.kernel,
     )
 
 
@@ -275,10 +282,14 @@ def _cmd_fit(args: argparse.Namespace) -> int:
 
     if args.out.exists() and not args.force:
         raise UsageError(f"{args.out}: exists (use --force to replace it)")
+    variant_files = load_plugins(args)  # before --method is resolved
     fit_cfg = _fit_config(args)
     fit_cfg.validate()
     world, demo = _load(args)
-    run = fit_world(world, demo, _config(args), fit_cfg, progress=not args.no_progress)
+    run = fit_world(
+        world, demo, _config(args), fit_cfg, progress=not args.no_progress,
+        variant_files=variant_files,
+    )  # fmt: skip
     out = save_run(run, args.out, force=args.force, report=write_report)
     print_summary(run, json.loads((out / "metrics.json").read_text()))
     print(f"run:    {out}")

@@ -71,6 +71,7 @@ def arm_fit_config(
     tempering: str = ARM_TEMPERING,
     split_merge: int = ARM_SPLIT_MERGE,
     split_merge_replicas: int | None = None,
+    kernel: str = "auto",
 ) -> FitConfig:
     """The :class:`~cbnirl.inference.sampler.fit.FitConfig` of ``arm fit`` (the arm's defaults,
     tempering included), validated.
@@ -85,13 +86,16 @@ def arm_fit_config(
         Split-merge moves per sweep (``FitConfig.split_merge``).
     split_merge_replicas : int, optional
         How many of the coldest replicas get them (``FitConfig.split_merge_replicas``; all).
+    kernel : str
+        ``"auto"``, ``"fast"`` or ``"generic"`` (``FitConfig.kernel``).
 
     Raises
     ------
     UsageError
         If ``tempering`` is not a list of numbers.
     ModelInputError
-        If a field is out of range (``FitConfig.validate``).
+        If a field is out of range, or the kernel cannot sample the variant
+        (``FitConfig.validate``).
     """
     from cbnirl.inference.sampler.fit import FitConfig
 
@@ -107,6 +111,7 @@ def arm_fit_config(
         tempering=parse_tempering(tempering),
         split_merge=split_merge,
         split_merge_replicas=split_merge_replicas,
+        kernel=kernel,
     )
     fit_cfg.validate()
     return fit_cfg
@@ -124,9 +129,11 @@ def fit_arm(
     fit_cfg: FitConfig,
     n_states: int = ARM_N_STATES,
     progress: bool = True,
+    variant_files: list[dict] | None = None,
 ) -> Run:
     """Fit on a pipe world as ``arm fit`` does: a tool-pose roadmap of ``n_states`` seeded by the
     fit's seed, the demonstration (None: the expert's) projected on it, then the sampler.
+    ``variant_files`` go to the run's config (:func:`cbnirl.analysis.jobs.fit.fit_world`).
 
     Returns
     -------
@@ -146,4 +153,6 @@ def fit_arm(
     problem_cfg = arm_problem_config(
         roadmap=ToolRoadmapConfig(n_states=n_states, seed=fit_cfg.seed)
     )
-    return fit_world(world, demo, problem_cfg, fit_cfg, progress=progress)
+    return fit_world(
+        world, demo, problem_cfg, fit_cfg, progress=progress, variant_files=variant_files
+    )

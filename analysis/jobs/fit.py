@@ -4,6 +4,7 @@ out."""
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 
@@ -24,12 +25,16 @@ def fit_world(
     problem_cfg: ProblemConfig,
     fit_cfg: FitConfig,
     progress: bool = True,
+    variant_files: list[dict[str, Any]] | None = None,
 ) -> Run:
     """Roadmap, projection, Q* tables of the variant's constraint family, then the sampler.
 
     ``world`` is a 2D world or a tool-pose world (a pipe or pegboard world, a
     :class:`~cbnirl.sim.tool.world.ToolWorld`; ``problem_cfg`` then holds a
-    :class:`~cbnirl.sim.tool.roadmap.ToolRoadmapConfig`).
+    :class:`~cbnirl.sim.tool.roadmap.ToolRoadmapConfig`). The run's config records the kernel
+    that ran (``config["kernel"]``; ``config["fit"]["kernel"]`` is the one asked for) and
+    ``variant_files``, the plugin files the variants came from
+    (:func:`cbnirl.analysis.jobs.plugins.variant_file_records`), where given.
     """
     fit_cfg.validate()
     variant = get_variant(fit_cfg.method)
@@ -43,8 +48,11 @@ def fit_world(
         "world": world.to_dict(),
         "problem": prep.config.to_dict(),
         "fit": fit_cfg.to_dict(),
+        "kernel": result.kernel,
         "bands": prep.bands,
     }
+    if variant_files:
+        config["variant_files"] = variant_files
     seconds = {**prep.seconds, "qstar": q_seconds, "sampling": result.seconds}
     return Run(
         world=world,

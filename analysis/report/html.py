@@ -132,12 +132,20 @@ def anneal_text(run: Run) -> str | None:
     return f"Annealed to temperature {t}: the draws are NOT posterior samples."
 
 
+def kernel_text(run: Run) -> str:
+    """The kernel that sampled the run (``fast``, ``generic`` or ``generic+nuts``), and
+    ``(auto)`` where ``--kernel auto`` chose it."""
+    chosen = " (auto)" if run.result.config.kernel == "auto" else ""
+    return f"{run.result.kernel}{chosen}"
+
+
 def header_rows(run: Run, diag: dict[str, Any]) -> list[tuple[str, str]]:
     """The report's header: what was fitted and how."""
     cfg, prov = run.result.config, run.provenance
     return [
         ("world", run.world.name),
         ("method", cfg.method),
+        ("kernel", kernel_text(run)),
         ("eta", f"{cfg.eta:g}"),
         ("alpha", f"{cfg.alpha:g}"),
         ("truncation (num_slots)", str(cfg.num_slots)),
@@ -284,7 +292,7 @@ def print_summary(run: Run, metrics: dict[str, Any], console=None) -> None:
     console = console or Console()
     diag, mode = metrics["diagnostics"], mode_dict(run)
     meta = Table(title=f"CBN-IRL posterior: {run.world.name}", show_header=False)
-    for key, value in header_rows(run, diag)[:7]:
+    for key, value in header_rows(run, diag)[:8]:  # up to the seed
         meta.add_row(key, value)
     console.print(meta)
     for warning in (truncation_text(run, metrics), anneal_text(run)):

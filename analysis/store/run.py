@@ -54,7 +54,9 @@ class Run:
     layout: ConstraintLayout
     masks: np.ndarray  # (R, S) band of every Q-table row's constraint
     result: FitResult
-    config: dict[str, Any]  # {"world", "problem", "fit"}: everything that made the run
+    # Everything that made the run: {"world", "problem", "fit", "kernel" (the kernel that ran),
+    # "bands"[, "variant_files" (plugins, with their SHA-256)]}
+    config: dict[str, Any]
     provenance: dict[str, Any]
     seconds: dict[str, float]
 
@@ -251,6 +253,7 @@ def _rebuild(tree: xr.DataTree) -> Run:
         fit_cfg,
         table,
         float(json.loads(tree.attrs["seconds"]).get("sampling", 0.0)),
+        config.get("kernel", "fast"),  # a config that names no kernel: the fast one ran
     )
     return Run(
         world=world_from_config(config["world"]),

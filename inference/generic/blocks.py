@@ -118,7 +118,9 @@ def candidates(spec: ModelSpec, block: Block) -> tuple[int, dict]:
             f"(at most {MAX_CANDIDATES}); declare smaller blocks for this variant"
         )
     grid = np.indices([len(v) for v in per_site]).reshape(len(per_site), -1)
-    return n_slices, {name: vals[idx] for name, vals, idx in zip(block.sites, per_site, grid, strict=True)}
+    return n_slices, {
+        name: vals[idx] for name, vals, idx in zip(block.sites, per_site, grid, strict=True)
+    }
 
 
 def check_blocks(spec: ModelSpec, blocks: tuple[Block, ...]) -> None:

@@ -41,7 +41,8 @@ class GenericGibbs(MCMCKernel):
     model : callable
         The NumPyro model.
     blocks : sequence of Block, optional
-        The blocks, in sweep order (default: :func:`~cbnirl.inference.generic.blocks.default_blocks`).
+        The blocks, in sweep order (default:
+        :func:`~cbnirl.inference.generic.blocks.default_blocks`).
     anneal : Anneal, optional
         Annealing for MAP search (the draws are then NOT posterior samples).
     betas : tuple of float, optional
@@ -124,7 +125,10 @@ class GenericGibbs(MCMCKernel):
             if init_params is None:
                 reps = [draw(k) for k in rep_keys[1:]]
             else:
-                given = {k: jnp.asarray(v)[c] if batched else jnp.asarray(v) for k, v in init_params.items()}
+                given = {
+                    k: jnp.asarray(v)[c] if batched else jnp.asarray(v)
+                    for k, v in init_params.items()
+                }
                 reps = [self._given_latent(given)] * n_rep
             starts.append((reps, rep_keys))
         first = starts[0][0][0]
@@ -203,7 +207,12 @@ class GenericGibbs(MCMCKernel):
             table = s.table
             if prog.mixture is not None:
                 table = build_table(
-                    prog.model, prog.model_args, prog.model_kwargs, s.latent, prog.mixture, prog.space
+                    prog.model,
+                    prog.model_args,
+                    prog.model_kwargs,
+                    s.latent,
+                    prog.mixture,
+                    prog.space,
                 )
             lj, lik, occ = jax.vmap(partial(evaluate, prog))(s.replicas.latent)
             reps = s.replicas._replace(log_joint=lj, log_lik=lik, n_occupied=occ)

@@ -9,7 +9,13 @@ from dataclasses import dataclass
 
 import jax.numpy as jnp
 
-from cbnirl.inference.generic.blocks import Block, BlockPlan, candidates, check_blocks, default_blocks
+from cbnirl.inference.generic.blocks import (
+    Block,
+    BlockPlan,
+    candidates,
+    check_blocks,
+    default_blocks,
+)
 from cbnirl.inference.generic.deps import dependencies
 from cbnirl.inference.generic.mixture import SlotSpace, check_size
 from cbnirl.inference.generic.sites import Mixture, ModelSpec, site_log_probs
@@ -95,7 +101,9 @@ def build_program(
         if mixture.selector in names:
             ancestors = frozenset({mixture.selector})
         else:
-            det = dependencies(lambda lat: site_log_probs(model, model_args, model_kwargs, lat)[1], latent)
+            det = dependencies(
+                lambda lat: site_log_probs(model, model_args, model_kwargs, lat)[1], latent
+            )
             if mixture.selector not in det:
                 raise ModelInputError(
                     f"slot mixture: selector {mixture.selector!r} is neither a latent nor a "
@@ -138,8 +146,16 @@ def build_program(
                 f"0 .. {mixture.num_slots - 1} (the slots of plate {mixture.plate!r})"
             )
     return Program(
-        model, tuple(model_args), dict(model_kwargs or {}), spec, tuple(plans), mixture, space,
-        ancestors, n_obs, deps,
+        model,
+        tuple(model_args),
+        dict(model_kwargs or {}),
+        spec,
+        tuple(plans),
+        mixture,
+        space,
+        ancestors,
+        n_obs,
+        deps,
     )
 
 

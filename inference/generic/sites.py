@@ -95,7 +95,9 @@ def abstract_trace(model: Callable, model_args, model_kwargs) -> dict:
     def run(key):
         box["trace"] = prototype(model, model_args, model_kwargs, key)
         return {
-            k: v["value"] for k, v in box["trace"].items() if v["type"] in ("sample", "deterministic")
+            k: v["value"]
+            for k, v in box["trace"].items()
+            if v["type"] in ("sample", "deterministic")
         }
 
     jax.eval_shape(run, jax.random.PRNGKey(0))
@@ -134,7 +136,9 @@ def model_spec(trace: dict, model_kwargs: dict) -> ModelSpec:
         lo, size = _element_support(name, fn.support)
         ev = len(fn.event_shape)
         latent.append(SiteSpec(name, shape, ev, _plates(site, len(shape), ev), lo, size, dtype))
-    return ModelSpec(tuple(latent), tuple(likelihood), tuple(prior), tuple(det), _mixture(trace, latent))
+    return ModelSpec(
+        tuple(latent), tuple(likelihood), tuple(prior), tuple(det), _mixture(trace, latent)
+    )
 
 
 def _mixture(trace: dict, latent: list[SiteSpec]) -> Mixture | None:
@@ -158,7 +162,8 @@ def _mixture(trace: dict, latent: list[SiteSpec]) -> Mixture | None:
     for s in latent:
         if s.name in slot_sites and (len(s.plates) != 1 or dict(s.plates)[plate] != 0):
             raise ModelInputError(
-                f"slot mixture: site {s.name!r} must lie in plate {plate!r} alone, as its first axis"
+                f"slot mixture: site {s.name!r} must lie in plate {plate!r} alone, "
+                "as its first axis"
             )
     return Mixture(tuple(declared), selector, plate, slot_sites, sizes.pop())
 

@@ -51,7 +51,9 @@ def replica_sweep(
     latent = rep.latent
     for b, plan in enumerate(prog.plans):
         if sm_on and moves.split_merge and plan.role == "slots":
-            latent = sm.moves(prog, latent, table, slot_prior, keys[-1], moves.split_merge, beta, inv_t)
+            latent = sm.moves(
+                prog, latent, table, slot_prior, keys[-1], moves.split_merge, beta, inv_t
+            )
         latent = block_step(prog, plan, latent, table, statics[b], keys[b], beta, inv_t)
     log_joint, log_lik, occupied = evaluate(prog, latent)
     return GenericState(latent, log_joint, log_lik, occupied, rep.iteration + 1, key)
@@ -63,9 +65,7 @@ def step(prog: Program, state: GenericKernelState, moves: Moves) -> GenericKerne
     n_sm = min(moves.split_merge_replicas, len(moves.betas))
 
     def sweep(reps, b, on):
-        return jax.vmap(
-            lambda r, beta: replica_sweep(prog, r, tables, beta, moves, on)
-        )(reps, b)
+        return jax.vmap(lambda r, beta: replica_sweep(prog, r, tables, beta, moves, on))(reps, b)
 
     tables = (state.table, state.statics, state.slot_prior)
     reps = state.replicas

@@ -134,7 +134,9 @@ def draw(logits: jnp.ndarray, u: jnp.ndarray) -> jnp.ndarray:
     return (group * width + pick).astype(jnp.int32)
 
 
-def slice_logits(prog: Program, plan: BlockPlan, latent: dict, j, table, static, shared, beta, inv_t):
+def slice_logits(
+    prog: Program, plan: BlockPlan, latent: dict, j, table, static, shared, beta, inv_t
+):
     """Unnormalised log conditional of slice ``j`` of a block over its candidates ``(C,)``."""
     cands = {k: jnp.asarray(v) for k, v in plan.candidates.items()}
     n_cand = plan_size(cands)

@@ -48,15 +48,22 @@ def crp_log_weights(counts: jnp.ndarray, cfg: GibbsConfig) -> jnp.ndarray:
 
 
 def z_logits(
-    z: jnp.ndarray, i: int, rows: jnp.ndarray, g: jnp.ndarray, loglik: jnp.ndarray, cfg: GibbsConfig
+    z: jnp.ndarray,
+    i: int,
+    rows: jnp.ndarray,
+    g: jnp.ndarray,
+    loglik: jnp.ndarray,
+    cfg: GibbsConfig,
+    lik_beta: float = 1.0,
 ) -> jnp.ndarray:
-    """Unnormalised log conditional of z_i over the K slots (temperature 1).
+    """Unnormalised log conditional of z_i over the K slots (temperature 1), with the
+    likelihood to the power ``lik_beta`` (a tempered replica's target, as in :func:`block_z`).
 
     The readable form of what :func:`block_z` computes from its carried counts and cells.
     """
     counts = jax.nn.one_hot(z, cfg.num_slots, dtype=jnp.float32).sum(0)
     counts = counts.at[z[i]].add(-1.0)
-    return crp_log_weights(counts, cfg) + loglik[rows, g, i]
+    return crp_log_weights(counts, cfg) + lik_beta * loglik[rows, g, i]
 
 
 def slot_scores(z: jnp.ndarray, by_obs: jnp.ndarray, cfg: GibbsConfig) -> jnp.ndarray:
@@ -68,14 +75,21 @@ def slot_scores(z: jnp.ndarray, by_obs: jnp.ndarray, cfg: GibbsConfig) -> jnp.nd
     return members @ by_obs
 
 
-def theta_logits(z: jnp.ndarray, loglik: jnp.ndarray, table: jnp.ndarray, cfg: GibbsConfig):
-    """Unnormalised log conditional of every slot's (g, pattern, m), ``(K, G, P, M)``.
+def theta_logits(
+    z: jnp.ndarray,
+    loglik: jnp.ndarray,
+    table: jnp.ndarray,
+    cfg: GibbsConfig,
+    lik_beta: float = 1.0,
+):
+    """Unnormalised log conditional of every slot's (g, pattern, m), ``(K, G, P, M)``, with the
+    likelihood to the power ``lik_beta`` (as in :func:`block_theta`).
 
     The readable, fully enumerated form of what :func:`block_theta` samples in two stages.
     """
     arrays = sweep_arrays(loglik, table, cfg)
     scores = slot_scores(z, arrays.by_obs, cfg).reshape(cfg.num_slots, -1, cfg.num_goals)
-    by_option = scores[:, table, :]  # (K, P, M, G)
+    by_option = lik_beta * scores[:, table, :]  # (K, P, M, G)
     logits = jnp.moveaxis(by_option, -1, 1) - jnp.log(cfg.num_goals)
     if cfg.num_switches:
         logits = logits + log_switch_prior(cfg)[None, None, :, None] - jnp.log(cfg.num_grid)

@@ -189,6 +189,12 @@ def fit(problem: Problem, qtables: QTables, cfg: FitConfig, progress: bool = Tru
     table = np.asarray(data.table)
     d = derived(samples, table)
     return FitResult(
-        samples, np.asarray(extra[fields[0]]), d, posterior_mode(d), cfg, table, seconds,
+        samples,
+        np.asarray(extra[fields[0]]),
+        d,
+        posterior_mode(d),
+        cfg,
+        table,
+        seconds,
         kernel_name,
     )

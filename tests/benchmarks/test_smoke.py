@@ -87,14 +87,47 @@ def test_reference_kernel_takes_the_kernel_arguments() -> None:
         reference(None, split_merge=1)
 
 
+def test_bench_gibbs_command_line_and_distance(tmp_path: Path) -> None:
+    """The command-line fit bench_gibbs times is the issue's command; the distance is TV."""
+    bench = _load("bench_gibbs")
+    cmd = bench._cli_fit_command("generic", tmp_path / "run", ["--chains", "1"])
+    assert Path(cmd[0]).name == "cbnirl"
+    assert cmd[1:] == ["fit", "--world", "semicircle", "--kernel", "generic",
+                       "--out", str(tmp_path / "run"), "--force", "--chains", "1"]  # fmt: skip
+    assert bench._total_variation({"1": 0.25, "2": 0.75}, {"2": 0.5, "3": 0.5}) == 0.5
+    assert bench._total_variation({"2": 1.0}, {"2": 1.0}) == 0.0
+    assert bench._count_distribution([[2, 2, 3], [1, 2, 2]]) == {"1": 1 / 6, "2": 4 / 6, "3": 1 / 6}
+
+
 @pytest.mark.slow
 def test_bench_gibbs(tmp_path: Path, monkeypatch) -> None:
+    """Every part at tiny sizes, the generic kernel's included: (a) with and without split-merge,
+    (b)'s fits and command-line fits, (d) and the targets."""
     args = ["--repeats", "1", "--sweeps", "5", "--settings", "1-vectorized", "--kernels", "cbnirl",
-            "--fit-repeats", "1", "--n-states", "800", "--fit-chains", "1", "--fit-warmup", "5",
-            "--fit-samples", "10"]  # fmt: skip
+            "generic", "--fit-repeats", "1", "--n-states", "800", "--fit-chains", "1",
+            "--fit-warmup", "5", "--fit-samples", "10"]  # fmt: skip
     res = _run("bench_gibbs", args, tmp_path / "g.json", monkeypatch)
-    assert {r["kernel"] for r in res["sampling"]} == {"reference", "cbnirl"}
-    assert set(res["whole_fit"]) == {"reference", "cbnirl"}
+    assert {r["kernel"] for r in res["sampling"]} == {"reference", "cbnirl", "generic"}
+    assert set(res["whole_fit"]) == {"reference", "cbnirl", "generic"}
+    assert {k: f["fit_kernel"] for k, f in res["whole_fit"].items()} == {
+        "reference": "fast", "cbnirl": "fast", "generic": "generic"
+    }  # fmt: skip
+    cli = res["command_line_fit"]["fits"]
+    assert {k: f["fit_kernel"] for k, f in cli.items()} == {"cbnirl": "fast", "generic": "generic"}
+    # same problem, seed and sizes: the command line samples what fit() in (b) samples
+    assert all(cli[k]["count_distribution"] == res["whole_fit"][k]["count_distribution"]
+               for k in cli)  # fmt: skip
+    post = res["same_posterior"]
+    assert post["draws"] == [1, 10]
+    dists = post["count_distribution"]
+    assert all(abs(sum(d.values()) - 1) < 1e-9 for d in dists.values())
+    tv = 0.5 * sum(abs(dists["cbnirl"].get(k, 0) - dists["generic"].get(k, 0))
+                   for k in set(dists["cbnirl"]) | set(dists["generic"]))  # fmt: skip
+    assert post["total_variation"] == pytest.approx(tv)
+    targets = {t["target"]: t for t in res["targets"]}
+    assert len(targets) == 3 and not any(t["at_issue_size"] for t in targets.values())
+    fit_target = next(t for name, t in targets.items() if "cbnirl fit" in name)
+    assert fit_target["generic"] == cli["generic"]["process_seconds"]
 
 
 @pytest.mark.slow
