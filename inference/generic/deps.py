@@ -15,9 +15,26 @@ import jax
 from jax.extend import core as jex_core
 
 _SUB_JAXPR_PARAMS = ("jaxpr", "call_jaxpr", "fun_jaxpr")
+# Primitives that call their sub-jaxpr once, inputs to inputs and outputs to outputs: walked.
+# Any other equation (scan, while, cond, ...) gives every output all its inputs' dependencies.
+_CALLS = frozenset(
+    {
+        "pjit",
+        "jit",
+        "closed_call",
+        "core_call",
+        "remat",
+        "checkpoint",
+        "custom_jvp_call",
+        "custom_vjp_call",
+        "custom_vjp_call_jaxpr",
+    }
+)
 
 
 def _sub_jaxpr(eqn):
+    if eqn.primitive.name not in _CALLS:
+        return None
     for name in _SUB_JAXPR_PARAMS:
         sub = eqn.params.get(name)
         if sub is None:

@@ -16,7 +16,7 @@ from numpyro.infer.mcmc import MCMCKernel
 from cbnirl.inference.generic import split_merge as sm
 from cbnirl.inference.generic.mixture import build_table, check_table
 from cbnirl.inference.generic.program import Program, build_program
-from cbnirl.inference.generic.sites import abstract_trace, model_spec, prototype, site_log_probs
+from cbnirl.inference.generic.sites import prototype, read_model, site_log_probs
 from cbnirl.inference.generic.step import GenericKernelState, Moves, step
 from cbnirl.inference.generic.sweep import GenericState, evaluate, static_table
 from cbnirl.inference.sampler.state import Anneal
@@ -32,9 +32,15 @@ class GenericGibbs(MCMCKernel):
     """Blocked Gibbs for any NumPyro model whose latent sites are discrete with finite support.
 
     Every conditional is computed from the model: a block's candidate values are substituted
-    into it and scored by the log-probabilities of the sites that depend on the block
-    (:mod:`cbnirl.inference.generic.sweep`). A likelihood declared a slot mixture
-    (:mod:`cbnirl.models.annotations`) is tabulated once per fit and checked against the model.
+    into it (vmapped) and scored by the terms that depend on the block and no others
+    (:mod:`cbnirl.inference.generic.sweep`). Recomputed for every candidate: the
+    log-probability arrays of the sites whose value or distribution depends on the block's
+    sites, found from the model's jaxpr. Read instead of recomputed, each exactly: the element
+    at the slice of a plate site whose distribution depends on no latent site (tabulated once
+    per fit), a site's ``element_log_probs`` where its distribution offers it (the
+    ``TruncatedPartition``), and the likelihood sites declared a slot mixture
+    (:mod:`cbnirl.models.annotations`), tabulated once per fit and checked against the model at
+    the start. Every other site of the model is not computed.
 
     Parameters
     ----------
@@ -104,8 +110,7 @@ class GenericGibbs(MCMCKernel):
         kwargs = dict(model_kwargs or {})
         batched = jnp.ndim(rng_key) == 2
         keys = rng_key if batched else rng_key[None]
-        trace = abstract_trace(self.model, model_args, kwargs)
-        spec = model_spec(trace, kwargs)
+        trace, spec = read_model(self.model, model_args, kwargs, keys[0])
         if not spec.latent:
             raise ModelInputError("model: it has no latent discrete sites to sample")
         example = {s.name: jnp.zeros(s.shape, s.dtype) for s in spec.latent}

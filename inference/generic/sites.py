@@ -54,6 +54,10 @@ class ModelSpec(NamedTuple):
         return next(s for s in self.latent if s.name == name)
 
 
+class TracedSupport(Exception):
+    """A support whose bounds the model computes: readable only from a concrete trace."""
+
+
 def _element_support(name: str, support) -> tuple[int, int]:
     """``(lower, size)`` of one scalar element of a site with this support constraint."""
     base = support
@@ -62,6 +66,8 @@ def _element_support(name: str, support) -> tuple[int, int]:
     if isinstance(base, constraints._Boolean):
         return 0, 2
     if isinstance(base, constraints._IntegerInterval):
+        if any(isinstance(b, jax.core.Tracer) for b in (base.lower_bound, base.upper_bound)):
+            raise TracedSupport(name)
         lo, hi = np.asarray(base.lower_bound), np.asarray(base.upper_bound)
         if lo.size != 1 and np.ptp(lo) or hi.size != 1 and np.ptp(hi):
             raise ModelInputError(
@@ -102,6 +108,17 @@ def abstract_trace(model: Callable, model_args, model_kwargs) -> dict:
 
     jax.eval_shape(run, jax.random.PRNGKey(0))
     return box["trace"]
+
+
+def read_model(model: Callable, model_args, model_kwargs, key) -> tuple[dict, ModelSpec]:
+    """A trace of the model and its :class:`ModelSpec`: from abstract values where they say
+    enough, else from one prior draw (a support whose bounds the model computes)."""
+    try:
+        trace = abstract_trace(model, model_args, model_kwargs)
+        return trace, model_spec(trace, model_kwargs)
+    except TracedSupport:
+        trace = prototype(model, model_args, model_kwargs, key)
+        return trace, model_spec(trace, model_kwargs)
 
 
 def model_spec(trace: dict, model_kwargs: dict) -> ModelSpec:

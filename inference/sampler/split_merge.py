@@ -35,16 +35,29 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from cbnirl.inference.sampler.state import GibbsConfig, SweepArrays
+from cbnirl.inference.sampler.state import GibbsConfig, SweepArrays, log_switch_prior
 from cbnirl.models.partitions import log_eppf, log_labelling
 
 
-def cell_log_prior(arrays: SweepArrays, cfg: GibbsConfig) -> jnp.ndarray:
+def cell_log_prior(arrays: SweepArrays, cfg: GibbsConfig, inv_t=1.0) -> jnp.ndarray:
     """``log p(cell)`` of every cell ``row * G + g`` of a slot's parameters, ``(C * G,)``: the
-    rows' prior (:func:`~cbnirl.inference.sampler.state.row_prior_cdf`) times a uniform subgoal."""
+    rows' prior (:func:`~cbnirl.inference.sampler.state.row_prior_cdf`) times a uniform subgoal.
+
+    Under annealing (``inv_t != 1``) a cell stands for ``(1 / inv_t) log sum_v w_v ** inv_t``
+    over the slot values v = (g, pattern, m) it gathers, so that :func:`block_log_marginal`
+    sums the annealed joint over every slot value, as the Gibbs blocks' target does.
+    """
     cdf = arrays.row_cdf
     p_row = jnp.diff(cdf, prepend=0.0) / cdf[-1]
     log_row = jnp.log(jnp.maximum(p_row, 0.0))  # rows no (pattern, m) reaches: -inf
+    if not (isinstance(inv_t, int | float) and inv_t == 1.0):
+        option = log_switch_prior(cfg)[:, None] - jnp.log(cfg.num_grid)
+        option = jnp.broadcast_to(option, arrays.table.shape).ravel()
+        powered = jax.ops.segment_sum(
+            jnp.exp(inv_t * option), arrays.table.ravel(), num_segments=cdf.shape[0]
+        )
+        annealed = jnp.log(powered) / inv_t
+        log_row = jnp.where(inv_t == 1.0, log_row, annealed)
     return jnp.repeat(log_row, cfg.num_goals) - jnp.log(cfg.num_goals)
 
 
@@ -124,7 +137,7 @@ def _log_prior(z: jnp.ndarray, cfg: GibbsConfig) -> jnp.ndarray:
 
 def propose(z, key, arrays: SweepArrays, cfg: GibbsConfig, lik_beta=1.0, inv_t=1.0) -> Proposal:
     """One split-merge proposal from assignments ``z (N,)`` (module docstring)."""
-    log_w = cell_log_prior(arrays, cfg)
+    log_w = cell_log_prior(arrays, cfg, inv_t)
     return propose_from(
         z, key, arrays.by_obs, log_w, lambda x: _log_prior(x, cfg), cfg.num_slots, lik_beta, inv_t
     )

@@ -117,3 +117,35 @@ def test_recovers_known_subgoals_and_constraint(seed: int) -> None:
     assert row2 == 0
     assert np.linalg.norm(rm.states[problem.subgoals[g2]] - world.goal) < 3.0
     assert res.mode.count_probability > 0.5
+
+
+# --- which kernel samples (cbnirl.inference.kernels)
+
+
+@pytest.mark.parametrize(("kernel", "ran"), [("generic", "generic"), ("auto", "fast")])
+def test_the_kernel_that_ran_is_reported(kernel: str, ran: str) -> None:
+    problem, qt = _small_problem()
+    cfg = dataclasses.replace(SMALL, kernel=kernel, samples=20, warmup=10)
+    res = fit(problem, qt, cfg, progress=False)
+    assert res.kernel == ran
+    assert res.samples["z"].shape == (2, 20, len(problem.obs_states))
+    assert np.isfinite(res.log_joint).all() and res.log_joint.shape == (2, 20)
+    assert res.config.to_dict()["kernel"] == kernel
+
+
+def test_an_unknown_kernel_is_refused() -> None:
+    with pytest.raises(
+        ModelInputError, match=r"kernel: expected one of \('auto', 'fast', 'generic'\)"
+    ):
+        dataclasses.replace(SMALL, kernel="quick").validate()
+
+
+def test_fast_is_refused_for_a_variant_with_blocks_of_its_own(monkeypatch) -> None:
+    from cbnirl.inference.generic.blocks import Block
+    from cbnirl.models.variants import REGISTRY, Variant
+
+    blocks = (Block(("z",)), Block(("g",), "slots"), Block(("c", "m"), "slots"))
+    monkeypatch.setitem(REGISTRY, "cbnirl-fine", Variant("cbnirl-fine", "all", blocks=blocks))
+    dataclasses.replace(SMALL, method="cbnirl-fine").validate()  # auto: the generic kernel
+    with pytest.raises(ModelInputError, match="declares its own blocks"):
+        dataclasses.replace(SMALL, method="cbnirl-fine", kernel="fast").validate()

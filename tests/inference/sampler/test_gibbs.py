@@ -12,6 +12,7 @@ import pytest
 from numpyro.infer import MCMC
 from numpyro.infer.util import log_density
 
+from cbnirl.inference.generic.kernel import GenericGibbs
 from cbnirl.inference.sampler.blocks import block_theta
 from cbnirl.inference.sampler.gibbs import (
     log_joint,
@@ -85,6 +86,17 @@ def _model_logp(data, hyper, latent) -> float:
 def _normalise(x) -> np.ndarray:
     x = np.asarray(x, dtype=np.float64)
     return x - np.logaddexp.reduce(x)
+
+
+# The enumerated-posterior tests run both kernels: the fast one and the generic one, which reads
+# every conditional from the model.
+KERNELS = pytest.mark.parametrize("kernel", [BlockedGibbs, GenericGibbs], ids=["fast", "generic"])
+# The generic kernel's split-merge runs take about twice the fast kernel's time (over 40 s).
+KERNELS_SLOW_GENERIC = pytest.mark.parametrize(
+    "kernel",
+    [BlockedGibbs, pytest.param(GenericGibbs, marks=pytest.mark.slow)],
+    ids=["fast", "generic"],
+)
 
 
 @pytest.mark.parametrize("family", sorted(FAMILIES))
@@ -216,14 +228,15 @@ def _tv(p: dict, q: dict) -> float:
     return 0.5 * sum(abs(p.get(k, 0.0) - q.get(k, 0.0)) for k in keys)
 
 
+@KERNELS
 @pytest.mark.parametrize("family", ["cbnirl", "bnirl", "pitman-yor", "subsets"])
-def test_sampler_matches_exact_posterior(family: str) -> None:
+def test_sampler_matches_exact_posterior(family: str, kernel: type) -> None:
     fam, discount = FAMILIES[family]
     n_grid = 1 if family == "subsets" else 2
     data, hyper, _ = _problem(7, fam, 4, 2, n_grid, discount, num_slots=3, alpha=3.0)
     p_part, p_obs0 = _exact_posterior(data, hyper)
     mcmc = MCMC(
-        BlockedGibbs(cbnirl_model),
+        kernel(cbnirl_model),
         num_warmup=500,
         num_samples=15_000,
         num_chains=2,
@@ -271,16 +284,16 @@ def test_block_theta_draws_follow_its_conditional(family: str) -> None:
         assert 0.5 * np.abs(freq - want).sum() < 0.01
 
 
+@KERNELS
 @pytest.mark.parametrize("family", ["cbnirl", "subsets"])
-def test_tempered_sampler_matches_exact_posterior(family: str) -> None:
+def test_tempered_sampler_matches_exact_posterior(family: str, kernel: type) -> None:
     """Parallel tempering (likelihood powers 1, 0.5, 0.2) leaves replica 0 on the posterior."""
     fam, discount = FAMILIES[family]
     n_grid = 1 if family == "subsets" else 2
     data, hyper, _ = _problem(7, fam, 4, 2, n_grid, discount, num_slots=3, alpha=3.0)
     p_part, p_obs0 = _exact_posterior(data, hyper)
-    kernel = BlockedGibbs(cbnirl_model, betas=(1.0, 0.5, 0.2))
     mcmc = MCMC(
-        kernel,
+        kernel(cbnirl_model, betas=(1.0, 0.5, 0.2)),
         num_warmup=500,
         num_samples=15_000,
         num_chains=2,
@@ -386,14 +399,15 @@ def test_split_merge_alone_samples_the_exact_posterior(family: str) -> None:
     assert _tv(p_obs0, q_obs0) < 0.02
 
 
+@KERNELS_SLOW_GENERIC
 @pytest.mark.parametrize("family", ["cbnirl", "subsets"])
-def test_gibbs_with_split_merge_samples_the_exact_posterior(family: str) -> None:
+def test_gibbs_with_split_merge_samples_the_exact_posterior(family: str, kernel: type) -> None:
     data, hyper, _ = _tiny(family)
     p_part, p_obs0 = _exact_posterior(data, hyper)
     # Tempered: the moves on every replica (the default), and on the posterior's only.
     for betas, on in ((None, None), ((1.0, 0.5, 0.2), None), ((1.0, 0.5, 0.2), 1)):
-        kernel = BlockedGibbs(cbnirl_model, betas=betas, split_merge=2, split_merge_replicas=on)
-        mcmc = MCMC(kernel, num_warmup=500, num_samples=15_000, num_chains=2,
+        sampler = kernel(cbnirl_model, betas=betas, split_merge=2, split_merge_replicas=on)
+        mcmc = MCMC(sampler, num_warmup=500, num_samples=15_000, num_chains=2,
                     chain_method="vectorized", progress_bar=False)  # fmt: skip
         mcmc.run(jax.random.PRNGKey(13), data, hyper)
         q_part, q_obs0 = _sampled_marginals(mcmc, data)
