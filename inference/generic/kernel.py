@@ -19,6 +19,7 @@ from cbnirl.inference.generic.program import Program, build_program
 from cbnirl.inference.generic.sites import prototype, read_model, site_log_probs
 from cbnirl.inference.generic.step import GenericKernelState, Moves, step
 from cbnirl.inference.generic.sweep import GenericState, evaluate, static_table
+from cbnirl.inference.sampler.kernel import check_options
 from cbnirl.inference.sampler.state import Anneal
 from cbnirl.inference.sampler.tempering import check_betas
 from cbnirl.models.errors import ModelInputError
@@ -78,13 +79,7 @@ class GenericGibbs(MCMCKernel):
         split_merge: int = 0,
         split_merge_replicas: int | None = None,
     ) -> None:
-        if anneal is not None and betas is not None:
-            raise ValueError("annealing (MAP search) and tempering do not combine")
-        if not (isinstance(split_merge, int) and split_merge >= 0):
-            raise ValueError(f"split_merge: expected moves per sweep >= 0, got {split_merge!r}")
-        n = split_merge_replicas
-        if n is not None and not (isinstance(n, int) and n >= 1):
-            raise ValueError(f"split_merge_replicas: expected at least 1, got {n!r}")
+        check_options(anneal, betas, split_merge, split_merge_replicas)
         self.model = model
         self.blocks = None if blocks is None else tuple(blocks)
         self.anneal = anneal

@@ -81,7 +81,7 @@ def build_table(model, model_args, model_kwargs, latent: dict, mixture: Mixture,
     return jax.lax.map(row, jnp.arange(space.size), batch_size=_TABLE_BATCH)
 
 
-def selector_values(model, model_args, model_kwargs, latent: dict, mixture: Mixture, spec):
+def selector_values(model, model_args, model_kwargs, latent: dict, mixture: Mixture):
     """The selector's value at ``latent`` (a latent site, or a deterministic one the model
     computes)."""
     if mixture.selector in latent:
@@ -104,7 +104,7 @@ def check_table(model, model_args, model_kwargs, latents, mixture: Mixture, spac
     def both(latent):
         lp, _ = site_log_probs(model, model_args, model_kwargs, latent)
         direct = sum(jnp.reshape(lp[s], (-1,)) for s in mixture.sites)
-        sel = selector_values(model, model_args, model_kwargs, latent, mixture, None)
+        sel = selector_values(model, model_args, model_kwargs, latent, mixture)
         return direct, mixture_terms(table, space, latent, jnp.asarray(sel))
 
     for latent in latents:
@@ -121,7 +121,7 @@ def check_table(model, model_args, model_kwargs, latents, mixture: Mixture, spac
             )
 
 
-def check_size(mixture: Mixture, space: SlotSpace, n_obs: int) -> None:
+def check_size(space: SlotSpace, n_obs: int) -> None:
     """Refuse a table too large to hold."""
     if space.size * n_obs > MAX_TABLE_ENTRIES:
         raise ModelInputError(

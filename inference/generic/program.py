@@ -17,7 +17,7 @@ from cbnirl.inference.generic.blocks import (
     default_blocks,
 )
 from cbnirl.inference.generic.deps import dependencies
-from cbnirl.inference.generic.mixture import SlotSpace, check_size
+from cbnirl.inference.generic.mixture import SlotSpace, check_size, selector_values
 from cbnirl.inference.generic.sites import Mixture, ModelSpec, site_log_probs
 from cbnirl.models.errors import ModelInputError
 
@@ -119,8 +119,8 @@ def build_program(
             mixture, ancestors = None, frozenset()
         else:
             space = SlotSpace(spec, mixture)
-            n_obs = int(jnp.size(_selector_shape(model, model_args, model_kwargs, latent, mixture)))
-            check_size(mixture, space, n_obs)
+            n_obs = int(jnp.size(selector_values(model, model_args, model_kwargs, latent, mixture)))
+            check_size(space, n_obs)
     plans = []
     for block in blocks:
         n, cands = candidates(spec, block)
@@ -157,9 +157,3 @@ def build_program(
         n_obs,
         deps,
     )
-
-
-def _selector_shape(model, model_args, model_kwargs, latent, mixture):
-    if mixture.selector in latent:
-        return latent[mixture.selector]
-    return site_log_probs(model, model_args, model_kwargs, latent)[1][mixture.selector]

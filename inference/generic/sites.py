@@ -185,6 +185,12 @@ def _mixture(trace: dict, latent: list[SiteSpec]) -> Mixture | None:
     return Mixture(tuple(declared), selector, plate, slot_sites, sizes.pop())
 
 
+def trace_at(model: Callable, model_args, model_kwargs, values: dict) -> dict:
+    """The model's trace with its latent sites set to ``values``."""
+    seeded = handlers.seed(handlers.substitute(model, data=values), jax.random.PRNGKey(0))
+    return handlers.trace(seeded).get_trace(*model_args, **(model_kwargs or {}))
+
+
 def site_log_probs(model: Callable, model_args, model_kwargs, values: dict):
     """Every sample site's log-probability array, and the deterministic sites' values, with the
     latent sites set to ``values``.
@@ -192,8 +198,7 @@ def site_log_probs(model: Callable, model_args, model_kwargs, values: dict):
     Each array keeps the site's batch shape (its plates), so a caller can sum only the terms it
     needs; the ones it leaves out are never computed once jitted.
     """
-    seeded = handlers.seed(handlers.substitute(model, data=values), jax.random.PRNGKey(0))
-    trace = handlers.trace(seeded).get_trace(*model_args, **(model_kwargs or {}))
+    trace = trace_at(model, model_args, model_kwargs, values)
     log_probs, det = {}, {}
     for name, site in trace.items():
         if site["type"] == "deterministic":

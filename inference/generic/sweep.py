@@ -19,11 +19,11 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-from numpyro import handlers
 
 from cbnirl.inference.generic.blocks import BlockPlan
 from cbnirl.inference.generic.mixture import mixture_terms, selector_values
 from cbnirl.inference.generic.program import Program
+from cbnirl.inference.generic.sites import trace_at
 from cbnirl.inference.sampler.draws import sample_logits
 
 
@@ -45,9 +45,7 @@ def _set(value: jnp.ndarray, plan: BlockPlan, j, new: jnp.ndarray) -> jnp.ndarra
 
 
 def _selector(prog: Program, latent: dict) -> jnp.ndarray:
-    return selector_values(
-        prog.model, prog.model_args, prog.model_kwargs, latent, prog.mixture, prog.spec
-    )
+    return selector_values(prog.model, prog.model_args, prog.model_kwargs, latent, prog.mixture)
 
 
 def _slot_rows(prog: Program, plan: BlockPlan, latent: dict, j, cands: dict) -> jnp.ndarray:
@@ -71,8 +69,7 @@ def plan_size(cands: dict) -> int:
 
 def site_fns(prog: Program, latent: dict) -> dict:
     """The distribution of every sample site at ``latent``."""
-    seeded = handlers.seed(handlers.substitute(prog.model, data=latent), jax.random.PRNGKey(0))
-    trace = handlers.trace(seeded).get_trace(*prog.model_args, **prog.model_kwargs)
+    trace = trace_at(prog.model, prog.model_args, prog.model_kwargs, latent)
     return {name: site["fn"] for name, site in trace.items() if site["type"] == "sample"}
 
 

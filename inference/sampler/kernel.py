@@ -50,6 +50,18 @@ def _stack(states):
     return jax.tree.map(lambda *xs: jnp.asarray(np.stack(xs)), *states)
 
 
+def check_options(anneal, betas, split_merge, split_merge_replicas) -> None:
+    """Raise ``ValueError`` naming the first bad setting a blocked Gibbs kernel is given (the
+    fast and the generic kernel take the same)."""
+    if anneal is not None and betas is not None:
+        raise ValueError("annealing (MAP search) and tempering do not combine")
+    if not (isinstance(split_merge, int) and split_merge >= 0):
+        raise ValueError(f"split_merge: expected moves per sweep >= 0, got {split_merge!r}")
+    n = split_merge_replicas
+    if n is not None and not (isinstance(n, int) and n >= 1):
+        raise ValueError(f"split_merge_replicas: expected at least 1, got {n!r}")
+
+
 class BlockedGibbs(MCMCKernel):
     """Blocked Gibbs for a model with the signature ``model(data: ModelData, hyper: Hyper)``.
 
@@ -88,15 +100,7 @@ class BlockedGibbs(MCMCKernel):
         split_merge: int = 0,
         split_merge_replicas: int | None = None,
     ) -> None:
-        if anneal is not None and betas is not None:
-            raise ValueError("annealing (MAP search) and tempering do not combine")
-        if not (isinstance(split_merge, int) and split_merge >= 0):
-            raise ValueError(f"split_merge: expected moves per sweep >= 0, got {split_merge!r}")
-        n = split_merge_replicas
-        if n is not None and not (isinstance(n, int) and n >= 1):
-            raise ValueError(
-                f"split_merge_replicas: expected at least 1, got {split_merge_replicas!r}"
-            )
+        check_options(anneal, betas, split_merge, split_merge_replicas)
         self.split_merge = split_merge
         self.split_merge_replicas = split_merge_replicas
         self.model = model
