@@ -140,9 +140,12 @@ def split_merge_step(
     cfg: GibbsConfig,
     n_moves: int,
     lik_beta: float | jnp.ndarray = 1.0,
+    annealed: bool = False,
 ) -> HalfSweep:
-    """``n_moves`` split-merge moves on the partition after Block 1."""
-    z, _ = split_merge_moves(half.z, half.sm_key, arrays, cfg, n_moves, lik_beta, half.inv_t)
+    """``n_moves`` split-merge moves on the partition after Block 1 (at the sweep's annealing
+    temperature where ``annealed``; without annealing the moves skip the annealed weights)."""
+    inv_t = half.inv_t if annealed else 1.0
+    z, _ = split_merge_moves(half.z, half.sm_key, arrays, cfg, n_moves, lik_beta, inv_t)
     counts = jnp.sum(z[:, None] == jnp.arange(cfg.num_slots), axis=0, dtype=jnp.int32)
     return half._replace(z=z, counts=counts)
 
@@ -184,5 +187,5 @@ def step(
     """
     half = block_z_step(state, arrays, cfg, anneal, lik_beta)
     if split_merge:
-        half = split_merge_step(half, arrays, cfg, split_merge, lik_beta)
+        half = split_merge_step(half, arrays, cfg, split_merge, lik_beta, anneal is not None)
     return block_theta_step(state, half, arrays, cfg, lik_beta)
